@@ -1,0 +1,1 @@
+"""The ``rgbde`` command line: a leaf that nothing in the core imports."""

@@ -1,0 +1,54 @@
+"""``rgbde inspect``: what a sequence holds (frames, duration, events, object speed)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "inspect",
+        help="summarise a sequence: frames, duration, event rate, object speed",
+        description="Summarise a sequence (our .h5 layout or a folder in the paper's layout): "
+        "frame count and rate, duration, image sizes, event count and rate, and object speed "
+        "statistics from the ground-truth poses.",
+    )
+    p.add_argument("path", type=Path, help="sequence .h5 file or paper-layout folder")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbde.io import load_sequence
+    from rgbde.io.stats import sequence_stats
+
+    stats = sequence_stats(load_sequence(args.path))
+    if args.json:
+        print(json.dumps(stats, indent=2, default=_jsonable))
+    else:
+        print(f"{args.path}")
+        _print_table(stats)
+    return 0
+
+
+def _jsonable(x):
+    import numpy as np
+
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def _print_table(stats: dict, indent: str = "  ") -> None:
+    for key, value in stats.items():
+        if isinstance(value, dict):
+            print(f"{indent}{key}:")
+            _print_table(value, indent + "  ")
+        elif isinstance(value, float):
+            print(f"{indent}{key:<28} {value:.4g}")
+        else:
+            print(f"{indent}{key:<28} {value}")

@@ -1,0 +1,40 @@
+"""``rgbde`` entry point: one sub-command per module, each with ``--help``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rgbde.errors import RgbdeError
+
+# Sub-command modules; each has ``register(subparsers)`` and sets ``func``.
+COMMANDS = ("render", "inspect", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rgbde",
+        description="RGB-D-E: RGB-D + event camera rig, event simulation and fast 6-DoF object tracking.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    import importlib
+
+    for name in COMMANDS:
+        module = importlib.import_module(f"rgbde.cli.cmd_{name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except RgbdeError as exc:
+        print(f"rgbde {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""Write files and folders so that nothing a user made is lost.
+
+Everything rgbde writes goes first to a temporary sibling (same directory, so
+the final ``os.replace`` is an atomic rename on one file system) and is moved
+over the destination only once it is complete. An exception on the way removes
+the temporary and leaves the destination as it was.
+
+Example:
+    >>> with atomic_write_path("out/seq.h5") as tmp:      # doctest: +SKIP
+    ...     write_everything(tmp)                        # an error here leaves out/seq.h5 alone
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+from rgbde.errors import InputError
+
+
+def temp_sibling(path: str | os.PathLike, tag: str = "tmp") -> Path:
+    """The temporary name ``.<name>.<tag>-<pid>`` next to ``path``."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{tag}-{os.getpid()}")
+
+
+def remove_path(path: str | os.PathLike) -> None:
+    """Delete a file or a folder tree if it exists; never raises for a missing path."""
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def fsync_tree(path: str | os.PathLike) -> None:
+    """Flush a file, or every file under a folder, to disk before a rename.
+
+    Without it a crash right after the rename could leave a complete-looking
+    name over incomplete data on some file systems.
+    """
+    path = Path(path)
+    files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
+    for f in files:
+        fd = os.open(f, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def commit_file(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Move a finished temporary file over ``path`` (atomic on one file system)."""
+    tmp = Path(tmp)
+    if not tmp.is_file():
+        raise InputError(path, f"nothing was written (temporary file {tmp.name} is missing)")
+    fsync_tree(tmp)
+    os.replace(tmp, path)
+
+
+def check_can_write_file(path: str | os.PathLike, *, overwrite: bool) -> Path:
+    """Refuse to replace an existing file unless ``overwrite``; create missing parents."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a folder; expected a file path")
+    if path.exists() and not overwrite:
+        raise InputError(path, "already exists; pass overwrite=True to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+@contextlib.contextmanager
+def atomic_write_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; rename it over ``path`` on success.
+
+    The temporary is ``.<name>.tmp-<pid>`` in the same directory. If the body
+    raises, the temporary is removed and ``path`` (if it existed) is untouched.
+    Missing parent folders are created.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_sibling(path)
+    remove_path(tmp)  # a leftover of an earlier crash of a process with our pid
+    try:
+        yield tmp
+        commit_file(tmp, path)
+    except BaseException:
+        remove_path(tmp)
+        raise
+
+
+def _is_nonempty_dir(path: Path) -> bool:
+    return path.is_dir() and any(path.iterdir())
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder next to ``path``; rename it to ``path`` on success.
+
+    An existing non-empty folder is refused (``InputError``) unless
+    ``overwrite=True``; then it is replaced only after the new folder is
+    complete: old -> ``.<name>.old-<pid>``, new -> ``path``, old deleted. If the
+    body raises, the temporary folder is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(path, "exists and is not a folder")
+    if _is_nonempty_dir(path) and not overwrite:
+        raise InputError(path, "folder exists and is not empty; pass overwrite=True to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_sibling(path)
+    remove_path(tmp)
+    tmp.mkdir()
+    try:
+        yield tmp
+        fsync_tree(tmp)
+        _swap_in_dir(tmp, path)
+    except BaseException:
+        remove_path(tmp)
+        raise
+
+
+def _swap_in_dir(tmp: Path, path: Path) -> None:
+    """Rename ``tmp`` to ``path``, moving an existing ``path`` aside first."""
+    if not path.exists():
+        os.rename(tmp, path)
+        return
+    old = temp_sibling(path, "old")
+    remove_path(old)
+    os.rename(path, old)
+    try:
+        os.rename(tmp, path)
+    except BaseException:
+        os.rename(old, path)  # put the user's folder back
+        raise
+    remove_path(old)

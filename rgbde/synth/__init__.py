@@ -1,0 +1,1 @@
+"""Synthetic data with known truth: trajectories and rendered sequences."""

@@ -1,0 +1,1 @@
+"""Visualisation: images, plots and videos for people. A leaf of the package."""
