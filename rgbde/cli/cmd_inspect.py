@@ -17,6 +17,9 @@ def register(sub) -> None:
     )
     p.add_argument("path", type=Path, help="sequence .h5 file or paper-layout folder")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--png", type=Path, default=None,
+                   help="also draw a panel (events, last timestamps, RGB, depth) of --frame to this PNG")
+    p.add_argument("--frame", type=int, default=-1, help="frame index for --png (default: the last)")
     p.set_defaults(func=run)
 
 
@@ -24,7 +27,12 @@ def run(args: argparse.Namespace) -> int:
     from rgbde.io import load_sequence
     from rgbde.io.stats import sequence_stats
 
-    stats = sequence_stats(load_sequence(args.path))
+    with load_sequence(args.path) as seq:
+        stats = sequence_stats(seq)
+        if args.png is not None:
+            from rgbde.viz.panel import frame_panel
+
+            frame_panel(seq, args.frame, args.png)
     if args.json:
         print(json.dumps(stats, indent=2, default=_jsonable))
     else:

@@ -79,3 +79,58 @@ def random_trajectory(
     R0 = Rotation.random(random_state=rng).as_matrix()
     centre = np.array([0.0, 0.0, distance_m])
     return SinusoidTrajectory(centre, ta, tf, tp, ra, rf, rp, R0)
+
+
+@dataclass(frozen=True)
+class InterpolatedTrajectory:
+    """Poses given at key times, interpolated: linear translation, slerp rotation.
+
+    Attributes:
+        t_s: (K,) strictly increasing key times [s].
+        T_cam_obj: (K, 4, 4) key poses. Outside the key times the end poses hold.
+    """
+
+    t_s: np.ndarray
+    T_cam_obj: np.ndarray
+
+    def poses(self, t_s) -> np.ndarray:
+        """Poses (N, 4, 4) at times ``t_s`` (N,) [s]."""
+        from scipy.spatial.transform import Slerp
+
+        t = np.clip(np.atleast_1d(np.asarray(t_s, dtype=np.float64)), self.t_s[0], self.t_s[-1])
+        slerp = Slerp(self.t_s, Rotation.from_matrix(self.T_cam_obj[:, :3, :3]))
+        trans = np.stack([np.interp(t, self.t_s, self.T_cam_obj[:, k, 3]) for k in range(3)], axis=-1)
+        return make_pose(slerp(t).as_matrix(), trans)
+
+    def pose(self, t_s: float) -> np.ndarray:
+        """Pose (4, 4) at time ``t_s`` [s]."""
+        return self.poses(np.array([t_s]))[0]
+
+
+def load_trajectory(path) -> InterpolatedTrajectory:
+    """Read a trajectory file: ``.npz`` with ``t_us`` (K,) int64 and ``T_rgb_obj`` (K, 4, 4) [m].
+
+    Raises ``InputError`` naming the file for missing keys, wrong shapes,
+    non-increasing times or invalid poses.
+    """
+    from rgbde.errors import InputError
+    from rgbde.geometry import validate_pose
+
+    try:
+        with np.load(path) as data:
+            if "t_us" not in data or "T_rgb_obj" not in data:
+                raise InputError(path, f"needs arrays 't_us' and 'T_rgb_obj', found {sorted(data.files)}")
+            t_us = np.asarray(data["t_us"])
+            T = np.asarray(data["T_rgb_obj"], dtype=np.float64)
+    except FileNotFoundError:
+        raise InputError(path, "trajectory file not found") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"not a readable .npz file ({exc})") from None
+    if t_us.ndim != 1 or t_us.size < 2:
+        raise InputError(path, f"'t_us' must be (K,) with K >= 2, got shape {t_us.shape}")
+    if T.shape != (t_us.size, 4, 4):
+        raise InputError(path, f"'T_rgb_obj' must be ({t_us.size}, 4, 4), got {T.shape}")
+    if np.any(np.diff(t_us) <= 0):
+        raise InputError(path, "'t_us' must be strictly increasing")
+    validate_pose(T, f"{path}: T_rgb_obj")
+    return InterpolatedTrajectory(t_us.astype(np.float64) / 1e6, T)

@@ -1,0 +1,50 @@
+"""``rgbde simulate``: rendered sequences with events and ground truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate sequences (RGB-D frames, events, APS, ground-truth poses)",
+                       description="Simulate data with known truth.")
+    kinds = p.add_subparsers(dest="kind", metavar="KIND")
+    kinds.required = True
+    for kind, text in (
+        ("sequence", "RGB-D frames at the frame rate, events and APS frames of the default object moving "
+                     "over a background photo, ground-truth poses; written to our HDF5 layout"),
+        ("events", "the same scene, written with events and APS frames in our HDF5 layout "
+                   "(RGB-D frames included, at a reduced scale by default)"),
+    ):
+        q = kinds.add_parser(kind, help=text, description=text)
+        q.add_argument("--trajectory", default="random",
+                       help="'random' (smooth, seeded) or an .npz with t_us (K,) and T_rgb_obj (K, 4, 4)")
+        q.add_argument("--seconds", type=float, default=1.0, help="duration [s]")
+        q.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes of data)")
+        q.add_argument("--fps", type=float, default=30.0, help="RGB-D and APS frame rate [Hz]")
+        q.add_argument("--max-speed", type=float, default=0.3, help="peak object speed of a random trajectory [m/s]")
+        q.add_argument("--max-angular-speed", type=float, default=90.0,
+                       help="peak angular speed of a random trajectory [deg/s]")
+        q.add_argument("--contrast", type=float, default=0.18, help="contrast threshold [log intensity]")
+        q.add_argument("--no-noise", action="store_true", help="leave out the DAVIS white noise")
+        q.add_argument("--rgb-scale", type=float, default=1.0 if kind == "sequence" else 0.25,
+                       help="scale of the 1280x720 colour camera (0.5 = 640x360)")
+        q.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+        q.add_argument("--out", type=Path, required=True, help="output .h5 file")
+        q.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbde.synth.sequence import SequenceConfig, simulate_sequence
+    from rgbde.synth.trajectory import load_trajectory
+
+    config = SequenceConfig(
+        seconds=args.seconds, seed=args.seed, fps=args.fps, max_speed_m_s=args.max_speed,
+        max_angular_speed_deg_s=args.max_angular_speed, contrast_threshold=args.contrast,
+        noise=not args.no_noise, rgb_scale=args.rgb_scale,
+    )
+    trajectory = None if args.trajectory == "random" else load_trajectory(args.trajectory)
+    path = simulate_sequence(args.out, config, trajectory=trajectory, overwrite=args.overwrite)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,160 @@
+"""Rendered RGB-D-E sequences with known truth: frames, events, APS, poses.
+
+The default object moves along a smooth random trajectory in front of the
+default rig (``rgbde.rig``), over a background photo on a plane orthogonal to
+each camera's optical axis (each camera sees its own plane at the same distance:
+with the default rig's 2 deg toe-in the two planes differ by under 2 deg; the
+background is static, so it makes no events either way). RGB and depth are
+rendered at the frame rate; the event camera's view is rendered often enough
+that the object moves at most half a pixel between renders (ESIM's flow rule,
+``motion_sample_times``) and turned into events by ``rgbde.events.simulator``,
+with the paper's DAVIS noise added.
+Everything is streamed into an HDF5 sequence (bounded memory) and is
+deterministic by seed.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from rgbde.assets import background_photo, background_photos, default_object
+from rgbde.geometry import compose
+from rgbde.geometry.conventions import US_PER_S
+from rgbde.rig import Rig, default_rig
+from rgbde.synth.trajectory import SinusoidTrajectory, random_trajectory
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """What to simulate. Units: seconds, metres, degrees per second, Hz."""
+
+    seconds: float = 1.0
+    seed: int = 0
+    fps: float = 30.0
+    distance_m: float = 0.6
+    max_speed_m_s: float = 0.3
+    max_angular_speed_deg_s: float = 90.0
+    background_distance_m: float = 1.2
+    ambient_ratio: float = 0.5
+    contrast_threshold: float = 0.18
+    noise: bool = True
+    rgb_scale: float = 1.0  # 0.5 renders the colour camera at 640x360
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (H, W) float32 linear-ish intensity in [0, 1] (Rec. 601 weights)."""
+    return (rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)) / 255.0
+
+
+def motion_sample_times(poses_fn, camera, points_obj: np.ndarray, t0_us: int, t1_us: int, *,
+                        max_px: float = 0.5, max_steps: int = 200, probes: int = 8) -> np.ndarray:
+    """Sample times over ``[t0_us, t1_us]`` so no object point moves more than ``max_px`` between samples.
+
+    ESIM's optical-flow rule, which suits rendered scenes: brightness changes at a
+    silhouette are jumps that no time step makes small, but bounding the image
+    motion bounds how far an edge moves between samples. The peak image speed is
+    measured on ``probes`` sub-intervals from the projected ``points_obj`` (P, 3).
+
+    Args:
+        poses_fn: ``t_us (K,) -> T_cam_obj (K, 4, 4)`` in ``camera``'s frame.
+        camera: the camera whose pixels bound the motion.
+
+    Returns:
+        (S,) int64 strictly increasing times from ``t0_us`` to ``t1_us`` inclusive.
+    """
+    from rgbde.geometry import transform_points
+
+    probe_t = np.linspace(t0_us, t1_us, probes + 1)
+    T = poses_fn(probe_t)
+    px = camera.project(transform_points(T, points_obj[None]))  # (probes + 1, P, 2)
+    step = np.linalg.norm(np.diff(px, axis=0), axis=-1)  # (probes, P)
+    peak = np.nanmax(step, initial=0.0) * probes  # worst case: the fastest sub-interval all along
+    n = int(np.clip(np.ceil(peak / max_px), 1, max_steps))
+    n = min(n, int(t1_us - t0_us))
+    return np.unique(np.rint(np.linspace(t0_us, t1_us, n + 1)).astype(np.int64))
+
+
+def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = SequenceConfig(), *,
+                      rig: Rig | None = None, trajectory: SinusoidTrajectory | None = None,
+                      overwrite: bool = False, progress: bool = True) -> Path:
+    """Render and simulate a sequence into our HDF5 layout at ``path``; returns the path.
+
+    Frame ``i`` is at ``t_i = round(i / fps)`` us; the events between frames
+    ``i - 1`` and ``i`` are simulated with adaptive sampling, so the event
+    stream is continuous; APS frames (grey, uint8) are the event camera's view
+    at each frame time. Ground truth ``T_rgb_obj`` comes from the trajectory.
+    """
+    from rgbde.events.noise import NoiseParams, add_white_noise
+    from rgbde.events.simulator import EventSimulator
+    from rgbde.io import H5SequenceWriter
+    from rgbde.render import Background, Renderer
+
+    rig = default_rig() if rig is None else rig
+    rng = np.random.default_rng(config.seed)
+    trajectory = trajectory or random_trajectory(
+        config.seed,
+        distance_m=config.distance_m,
+        max_speed_m_s=config.max_speed_m_s,
+        max_angular_speed_deg_s=config.max_angular_speed_deg_s,
+    )
+    photo_name = background_photos()[rng.integers(len(background_photos()))]
+    background = Background(background_photo(photo_name), config.background_distance_m)
+    rgb_camera = rig.rgb_camera if config.rgb_scale == 1.0 else rig.rgb_camera.scaled(config.rgb_scale)
+    ev_cam = rig.event_camera
+    obj = default_object()
+    renderer = Renderer()
+
+    def render_event_view(t_us: int):
+        T_event_obj = compose(rig.T_event_rgb, trajectory.pose(t_us / US_PER_S))
+        return renderer.render(obj.mesh, T_event_obj, ev_cam, ambient_ratio=config.ambient_ratio,
+                               background=background)
+
+    def intensity(t_us: int) -> np.ndarray:
+        return luminance(render_event_view(int(t_us)).rgb)
+
+    def event_poses(t_us: np.ndarray) -> np.ndarray:
+        return compose(rig.T_event_rgb, trajectory.poses(np.asarray(t_us) / US_PER_S))
+
+    # A few hundred model points are plenty to bound the image motion.
+    vertices = np.asarray(obj.mesh.vertices, dtype=np.float64)
+    probe_points = vertices[:: max(1, len(vertices) // 256)]
+
+    n_frames = int(np.floor(config.seconds * config.fps)) + 1
+    frame_t_us = np.rint(np.arange(n_frames) * (US_PER_S / config.fps)).astype(np.int64)
+    sim = EventSimulator(ev_cam.width, ev_cam.height, c_pos=config.contrast_threshold,
+                         c_neg=config.contrast_threshold, seed=config.seed)
+    noise_params = NoiseParams() if config.noise else None
+    noise_rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(1)[0])
+    meta = {
+        "generator": "rgbde.synth.sequence",
+        "config": {k: getattr(config, k) for k in config.__dataclass_fields__},
+        "object": obj.name,
+        "object_diameter_m": obj.diameter_m,
+        "background_photo": photo_name,
+        "sync_offset_frames": 0,
+    }
+    with H5SequenceWriter(path, rgb_camera=rgb_camera, event_camera=ev_cam, T_event_rgb=rig.T_event_rgb,
+                          meta=meta, overwrite=overwrite) as writer:
+        for i in tqdm(range(n_frames), desc="simulating", unit="frame", disable=not progress):
+            t = int(frame_t_us[i])
+            T_rgb_obj = trajectory.pose(t / US_PER_S)
+            frame = renderer.render(obj.mesh, T_rgb_obj, rgb_camera, ambient_ratio=config.ambient_ratio,
+                                    background=background)
+            if i == 0:
+                sim.reset(intensity(t), t)
+            else:
+                t_prev = int(frame_t_us[i - 1])
+                times = motion_sample_times(event_poses, ev_cam, probe_points, t_prev, t)
+                events = np.concatenate([sim.step(intensity(ts), int(ts)) for ts in times[1:]])
+                if noise_params is not None:
+                    events, _ = add_white_noise(events, t_prev, t, ev_cam.width, ev_cam.height, noise_rng,
+                                                noise_params)
+                writer.add_events(events)
+            writer.add_frame(frame.rgb, frame.depth, t, T_rgb_obj)
+            writer.add_aps(np.clip(luminance(render_event_view(t).rgb) * 255 + 0.5, 0, 255).astype(np.uint8), t)
+    return Path(path)

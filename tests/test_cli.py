@@ -1,0 +1,53 @@
+"""The ``rgbde`` command line, run in-process as a user would call it."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from rgbde.cli.main import COMMANDS, build_parser, main
+
+
+def test_every_command_has_help(capsys):
+    for name in COMMANDS:
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0
+        assert "usage: rgbde " + name in capsys.readouterr().out
+
+
+def test_render_writes_non_blank_object_image(tmp_path, capsys):
+    out = tmp_path / "x.png"
+    assert main(["render", "--out", str(out), "--background", "none"]) == 0
+    rgb = cv2.imread(str(out))
+    depth = cv2.imread(str(tmp_path / "x_depth.png"))
+    assert rgb.shape == (720, 1280, 3) and depth.shape == (720, 1280, 3)
+    # The duck (yellow) covers a plausible part of the image at 0.6 m: ~0.18 m wide = ~180 px.
+    object_px = (rgb.sum(axis=2) > 0).sum()
+    assert 5_000 < object_px < 60_000
+    assert "object pixels" in capsys.readouterr().out
+
+
+def test_simulate_then_inspect_json(tmp_path, capsys):
+    seq = tmp_path / "s.h5"
+    assert main(["simulate", "sequence", "--seconds", "0.1", "--rgb-scale", "0.25", "--out", str(seq)]) == 0
+    capsys.readouterr()
+    assert main(["inspect", str(seq), "--json", "--png", str(tmp_path / "panel.png")]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["num_frames"] == 4
+    assert stats["duration_s"] == pytest.approx(0.1, abs=1e-6)
+    assert stats["num_events"] > 0
+    assert (tmp_path / "panel.png").stat().st_size > 10_000
+
+
+def test_errors_are_reported_not_raised(tmp_path, capsys):
+    assert main(["inspect", str(tmp_path / "nope.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.h5" in err and "error" in err
+
+
+def test_parser_lists_only_implemented_commands():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert set(sub.choices) == set(COMMANDS)
