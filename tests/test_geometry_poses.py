@@ -149,3 +149,19 @@ def test_time_units():
     assert us_from_s(0.0333333).dtype == np.int64
     assert us_from_s(1.5) == 1_500_000
     assert s_from_us(np.int64(33_333)) == pytest.approx(0.033333)
+
+
+def test_delta_round_trip_and_change_of_camera():
+    from rgbde.geometry import apply_delta, delta_between, rotate_delta
+
+    rng = np.random.default_rng(11)
+    T_a_prev = pose_from_rotvec_translation(rng.normal(size=3), [0.02, -0.01, 0.6])
+    T_a_next = pose_from_rotvec_translation(rng.normal(size=3), [0.05, 0.01, 0.62])
+    t_d, r_d = delta_between(T_a_prev, T_a_next)
+    np.testing.assert_allclose(apply_delta(T_a_prev, t_d, r_d), T_a_next, atol=1e-12)
+    # The same motion seen from camera b (rigidly attached to a) gives the same poses.
+    T_b_a = pose_from_rotvec_translation([0.0, 0.3, 0.1], [0.06, -0.04, 0.01])
+    tb, rb = rotate_delta(T_b_a, t_d, r_d)
+    np.testing.assert_allclose(
+        apply_delta(compose(T_b_a, T_a_prev), tb, rb), compose(T_b_a, T_a_next), atol=1e-12
+    )

@@ -73,3 +73,7 @@ __all__ = [
     "us_from_s",
     "validate_pose",
 ]
+
+from rgbde.geometry.delta import apply_delta, delta_between, rotate_delta  # noqa: E402
+
+__all__ += ["apply_delta", "delta_between", "rotate_delta"]
