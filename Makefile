@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libusb-1.0-0
 
 .PHONY: setup demo test bench clean
 
@@ -13,7 +13,7 @@ setup: $(VENV)/.installed
 	    echo "installing renderer libraries:$$missing"; \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	  else \
-	    echo "The renderer needs EGL/Mesa. Run: sudo apt-get install -y $(APT_PACKAGES)"; \
+	    echo "The renderer needs EGL/Mesa (and Open3D libusb). Run: sudo apt-get install -y $(APT_PACKAGES)"; \
 	  fi; \
 	fi
 

@@ -18,8 +18,12 @@ def register(sub) -> None:
                    "(RGB-D frames included, at a reduced scale by default)"),
     ):
         q = kinds.add_parser(kind, help=text, description=text)
+        q.add_argument("--object", default="default", choices=["default"], help="the object model (the embedded duck)")
+        q.add_argument("--motion", default="medium", choices=["slow", "medium", "fast", "paper", "custom"],
+                       help="named motion (paper: hand-held with bursts up to ~1 m/s and 360 deg/s); "
+                            "custom: smooth, with --max-speed and --max-angular-speed")
         q.add_argument("--trajectory", default="random",
-                       help="'random' (smooth, seeded) or an .npz with t_us (K,) and T_rgb_obj (K, 4, 4)")
+                       help="'random' (the --motion, seeded) or an .npz with t_us (K,) and T_rgb_obj (K, 4, 4)")
         q.add_argument("--seconds", type=float, default=1.0, help="duration [s]")
         q.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes of data)")
         q.add_argument("--fps", type=float, default=30.0, help="RGB-D and APS frame rate [Hz]")
@@ -30,8 +34,13 @@ def register(sub) -> None:
         q.add_argument("--no-noise", action="store_true", help="leave out the DAVIS white noise")
         q.add_argument("--rgb-scale", type=float, default=1.0 if kind == "sequence" else 0.25,
                        help="scale of the 1280x720 colour camera (0.5 = 640x360)")
+        q.add_argument("--exposure", type=float, default=0.008 if kind == "sequence" else 0.0,
+                       help="RGB exposure for motion blur [s] (0 = none)")
+        q.add_argument("--ideal-depth", action="store_true",
+                       help="perfect depth instead of the Kinect-like model (bias, noise, holes, mm steps)")
         q.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
-        q.add_argument("--out", type=Path, required=True, help="output .h5 file")
+        q.add_argument("--out", type=Path, required=True,
+                       help="output: a .h5 file (our layout) or a folder (the paper's layout)")
         q.set_defaults(func=run)
 
 
@@ -40,11 +49,36 @@ def run(args: argparse.Namespace) -> int:
     from rgbde.synth.trajectory import load_trajectory
 
     config = SequenceConfig(
-        seconds=args.seconds, seed=args.seed, fps=args.fps, max_speed_m_s=args.max_speed,
+        seconds=args.seconds, seed=args.seed, fps=args.fps, motion=args.motion, max_speed_m_s=args.max_speed,
         max_angular_speed_deg_s=args.max_angular_speed, contrast_threshold=args.contrast,
-        noise=not args.no_noise, rgb_scale=args.rgb_scale,
+        noise=not args.no_noise, rgb_scale=args.rgb_scale, exposure_s=args.exposure,
+        kinect_depth=not args.ideal_depth,
     )
     trajectory = None if args.trajectory == "random" else load_trajectory(args.trajectory)
-    path = simulate_sequence(args.out, config, trajectory=trajectory, overwrite=args.overwrite)
+    out = Path(args.out)
+    if out.suffix.lower() in (".h5", ".hdf5"):
+        path = simulate_sequence(out, config, trajectory=trajectory, overwrite=args.overwrite)
+    else:
+        path = _simulate_paper_layout(out, config, trajectory, args.overwrite)
     print(f"wrote {path}")
     return 0
+
+
+def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool) -> Path:
+    """Simulate into a temporary .h5 beside OUT, then write the paper's folder layout."""
+    import os
+
+    from rgbde.errors import InputError
+    from rgbde.io import load_sequence, save_sequence
+    from rgbde.synth.sequence import simulate_sequence
+
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise InputError(out, "exists and is not empty; pass --overwrite to replace it")
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}.h5")
+    try:
+        simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True)
+        with load_sequence(tmp) as seq:
+            save_sequence(seq, out, layout="paper", overwrite=overwrite)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out

@@ -8,7 +8,7 @@ import sys
 from rgbde.errors import RgbdeError
 
 # Sub-command modules; each has ``register(subparsers)`` and sets ``func``.
-COMMANDS = ("render", "simulate", "inspect", "bench", "demo")
+COMMANDS = ("render", "simulate", "inspect", "evaluate", "bench", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -22,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for name in COMMANDS:
         module = importlib.import_module(f"rgbde.cli.cmd_{name}")
-        module.register(sub)
+        module.register(sub)  # a module may add more than one command (evaluate adds track)
     return parser
 
 

@@ -26,7 +26,8 @@ from rgbde.assets import background_photo, background_photos, default_object
 from rgbde.geometry import compose
 from rgbde.geometry.conventions import US_PER_S
 from rgbde.rig import Rig, default_rig
-from rgbde.synth.trajectory import SinusoidTrajectory, random_trajectory
+from rgbde.synth.kinect_depth import KinectDepthModel
+from rgbde.synth.trajectory import motion_trajectory, random_trajectory
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class SequenceConfig:
     seconds: float = 1.0
     seed: int = 0
     fps: float = 30.0
+    motion: str = "custom"  # a name in rgbde.synth.trajectory.MOTIONS, or "custom" (the two speeds below)
     distance_m: float = 0.6
     max_speed_m_s: float = 0.3
     max_angular_speed_deg_s: float = 90.0
@@ -44,6 +46,9 @@ class SequenceConfig:
     contrast_threshold: float = 0.18
     noise: bool = True
     rgb_scale: float = 1.0  # 0.5 renders the colour camera at 640x360
+    exposure_s: float = 0.0  # RGB motion blur: sub-frame renders averaged over this exposure
+    blur_subframes: int = 5
+    kinect_depth: bool = False  # bias, distance-dependent noise, holes at edges, mm quantisation
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
@@ -80,7 +85,7 @@ def motion_sample_times(poses_fn, camera, points_obj: np.ndarray, t0_us: int, t1
 
 
 def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = SequenceConfig(), *,
-                      rig: Rig | None = None, trajectory: SinusoidTrajectory | None = None,
+                      rig: Rig | None = None, trajectory=None,
                       overwrite: bool = False, progress: bool = True) -> Path:
     """Render and simulate a sequence into our HDF5 layout at ``path``; returns the path.
 
@@ -96,12 +101,16 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
 
     rig = default_rig() if rig is None else rig
     rng = np.random.default_rng(config.seed)
+    if trajectory is None and config.motion != "custom":
+        trajectory = motion_trajectory(config.motion, config.seed, config.seconds, distance_m=config.distance_m)
     trajectory = trajectory or random_trajectory(
         config.seed,
         distance_m=config.distance_m,
         max_speed_m_s=config.max_speed_m_s,
         max_angular_speed_deg_s=config.max_angular_speed_deg_s,
     )
+    depth_model = KinectDepthModel() if config.kinect_depth else None
+    depth_rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(3)[2])
     photo_name = background_photos()[rng.integers(len(background_photos()))]
     background = Background(background_photo(photo_name), config.background_distance_m)
     rgb_camera = rig.rgb_camera if config.rgb_scale == 1.0 else rig.rgb_camera.scaled(config.rgb_scale)
@@ -137,6 +146,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         "object_diameter_m": obj.diameter_m,
         "background_photo": photo_name,
         "sync_offset_frames": 0,
+        "motion": config.motion,
     }
     with H5SequenceWriter(path, rgb_camera=rgb_camera, event_camera=ev_cam, T_event_rgb=rig.T_event_rgb,
                           meta=meta, overwrite=overwrite) as writer:
@@ -145,6 +155,10 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
             T_rgb_obj = trajectory.pose(t / US_PER_S)
             frame = renderer.render(obj.mesh, T_rgb_obj, rgb_camera, ambient_ratio=config.ambient_ratio,
                                     background=background)
+            rgb = frame.rgb
+            if config.exposure_s > 0 and config.blur_subframes > 1:
+                rgb = _blurred_rgb(renderer, obj.mesh, trajectory, rgb_camera, t, config, background)
+            depth = frame.depth if depth_model is None else depth_model.apply(frame.depth, depth_rng)
             if i == 0:
                 sim.reset(intensity(t), t)
             else:
@@ -155,6 +169,20 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
                     events, _ = add_white_noise(events, t_prev, t, ev_cam.width, ev_cam.height, noise_rng,
                                                 noise_params)
                 writer.add_events(events)
-            writer.add_frame(frame.rgb, frame.depth, t, T_rgb_obj)
+            writer.add_frame(rgb, depth, t, T_rgb_obj)
             writer.add_aps(np.clip(luminance(render_event_view(t).rgb) * 255 + 0.5, 0, 255).astype(np.uint8), t)
     return Path(path)
+
+
+def _blurred_rgb(renderer, mesh, trajectory, camera, t_us: int, config: SequenceConfig, background) -> np.ndarray:
+    """Motion blur: the mean of ``blur_subframes`` renders spread over the exposure centred on ``t_us``.
+
+    The ground-truth pose of the frame is the pose at ``t_us``, the exposure's middle.
+    """
+    half = 0.5 * config.exposure_s * US_PER_S
+    acc = None
+    for ts in np.linspace(t_us - half, t_us + half, config.blur_subframes):
+        img = renderer.render(mesh, trajectory.pose(ts / US_PER_S), camera, ambient_ratio=config.ambient_ratio,
+                              background=background).rgb.astype(np.float32)
+        acc = img if acc is None else acc + img
+    return np.clip(acc / config.blur_subframes + 0.5, 0, 255).astype(np.uint8)

@@ -134,3 +134,80 @@ def load_trajectory(path) -> InterpolatedTrajectory:
         raise InputError(path, "'t_us' must be strictly increasing")
     validate_pose(T, f"{path}: T_rgb_obj")
     return InterpolatedTrajectory(t_us.astype(np.float64) / 1e6, T)
+
+
+@dataclass(frozen=True)
+class BurstTrajectory:
+    """A smooth base trajectory plus out-and-back bursts, like a hand shaking an object.
+
+    Each burst ``k`` adds ``a_k g_k(t)`` to the translation and ``r_k g_k(t)``
+    to a rotation vector applied on the left, with ``g_k(t) = exp(-(t -
+    c_k)^2 / (2 s_k^2))``: the object leaves and comes back, so it stays in
+    view, and the peak speed is ``|a_k| e^{-1/2} / s_k``.
+
+    Attributes:
+        base: the slow underlying motion.
+        centres_s, sigmas_s: (B,) burst centres and widths [s].
+        trans_amp: (B, 3) translation amplitudes [m]; rot_amp: (B, 3) rotation amplitudes [rad].
+    """
+
+    base: SinusoidTrajectory
+    centres_s: np.ndarray
+    sigmas_s: np.ndarray
+    trans_amp: np.ndarray
+    rot_amp: np.ndarray
+
+    def poses(self, t_s) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        T = self.base.poses(t)
+        g = np.exp(-0.5 * ((t[:, None] - self.centres_s) / self.sigmas_s) ** 2)  # (N, B)
+        T[:, :3, 3] += g @ self.trans_amp
+        T[:, :3, :3] = matrix_from_rotvec(g @ self.rot_amp) @ T[:, :3, :3]
+        return T
+
+    def pose(self, t_s: float) -> np.ndarray:
+        return self.poses(np.array([t_s]))[0]
+
+
+#: Named motions: (base peak speed m/s, base peak angular speed deg/s, bursts per second,
+#: burst peak speed range m/s, burst peak angular speed range deg/s).
+MOTIONS = {
+    "slow": (0.15, 45.0, 0.0, (0.0, 0.0), (0.0, 0.0)),
+    "medium": (0.4, 120.0, 0.0, (0.0, 0.0), (0.0, 0.0)),
+    "fast": (0.8, 240.0, 0.0, (0.0, 0.0), (0.0, 0.0)),
+    # The paper's sequences: hand-held motion with bursts up to about 1 m/s and 360 deg/s.
+    "paper": (0.2, 60.0, 1.2, (0.4, 1.0), (90.0, 360.0)),
+}
+
+
+def motion_trajectory(motion: str, seed: int, seconds: float, *, distance_m: float = 0.6):
+    """The trajectory of a named motion (``MOTIONS``), deterministic by seed.
+
+    ``slow``/``medium``/``fast`` are smooth sinusoid mixes with those peak speeds;
+    ``paper`` adds bursts (Poisson, ``1.2`` per second, each 60-110 ms wide) whose
+    peak speeds are drawn in 0.4-1.0 m/s and 90-360 deg/s.
+    """
+    from rgbde.errors import InputError
+
+    if motion not in MOTIONS:
+        raise InputError("motion", f"unknown motion {motion!r}; expected one of {sorted(MOTIONS)}")
+    v, w, rate, v_burst, w_burst = MOTIONS[motion]
+    base = random_trajectory(seed, distance_m=distance_m, max_speed_m_s=v, max_angular_speed_deg_s=w)
+    if rate == 0:
+        return base
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
+    n = max(1, int(rng.poisson(rate * seconds)))
+    centres = np.sort(rng.uniform(0.15, max(0.2, seconds - 0.15), n))
+    sigmas = rng.uniform(0.06, 0.11, n)
+    peak_v = rng.uniform(*v_burst, n)
+    peak_w = np.deg2rad(rng.uniform(*w_burst, n))
+    dirs_t = _unit_vectors(rng, n) * np.array([1.0, 1.0, 0.5])  # less motion in depth, like a hand
+    dirs_t /= np.linalg.norm(dirs_t, axis=1, keepdims=True)
+    dirs_r = _unit_vectors(rng, n)
+    k = np.exp(0.5) * sigmas  # amplitude from peak speed: |a| = v_peak s e^{1/2}
+    return BurstTrajectory(base, centres, sigmas, dirs_t * (peak_v * k)[:, None], dirs_r * (peak_w * k)[:, None])
+
+
+def _unit_vectors(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)

@@ -1,0 +1,1 @@
+"""Trackers (frame, event, cascade, icp) and the paper's evaluation protocol."""

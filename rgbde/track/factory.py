@@ -1,0 +1,46 @@
+"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``.
+
+The learned trackers load the shipped weights (``rgbde/weights/``) or the ones
+given; each factory returns a fresh tracker for a sequence (its cameras and
+extrinsics come from the sequence).
+"""
+
+from __future__ import annotations
+
+from rgbde.errors import InputError
+
+TRACKERS = ("frame", "event", "cascade", "icp")
+
+
+def tracker_factory(name: str, *, weights: dict | None = None):
+    """``factory(seq) -> tracker`` for tracker ``name``.
+
+    ``weights`` may map ``"event"``/``"frame"`` to safetensors files
+    (default: the shipped ones).
+    """
+    from rgbde.assets import default_object
+
+    weights = weights or {}
+    if name == "icp":
+        from rgbde.track.icp import IcpTracker
+
+        def make_icp(seq):
+            obj = default_object()
+            return IcpTracker(obj.mesh, obj.diameter_m, seq.rgb_camera)
+
+        return make_icp
+    if name in ("frame", "event", "cascade"):
+        from rgbde.track.learned import CascadeTracker, EventTracker, FrameTracker
+        from rgbde.track.predictors import load_event_predictor, load_frame_predictor
+
+        def make_learned(seq):
+            if name == "frame":
+                return FrameTracker(load_frame_predictor(weights.get("frame"), seq.rgb_camera), seq.rgb_camera)
+            ev = load_event_predictor(weights.get("event"), seq.event_camera)
+            if name == "event":
+                return EventTracker(ev, seq.rgb_camera, seq.T_event_rgb)
+            return CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera), seq.rgb_camera,
+                                  seq.T_event_rgb)
+
+        return make_learned
+    raise InputError("trackers", f"unknown tracker {name!r}; expected one of {', '.join(TRACKERS)}")

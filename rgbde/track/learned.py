@@ -1,0 +1,168 @@
+"""The learned trackers: frame (RGB-D net), event (event net) and their cascade (RGB-D-E).
+
+The networks sit behind two small predictor interfaces so that the trackers
+are the paper's equations and nothing else:
+
+* an ``EventDeltaPredictor`` turns the events of a window and the previous
+  pose *in the event camera frame* into a delta in the event camera frame;
+* a ``FrameDeltaPredictor`` turns an RGB-D frame and the previous pose in the
+  RGB frame into a delta in the RGB frame (it renders r(P) itself).
+
+Deltas follow ``rgbde.geometry.delta`` (rotation about the object centre in
+camera axes, translation added in the camera frame). The cascade is the
+paper's eqs. 3-4: ``P'_t = (T^RGB_Event f_e(e)) P_{t-1}``, then
+``P_t = f_f(f_t, r(P'_t)) P'_t`` iterated.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from rgbde.geometry import apply_delta, compose, invert, rotate_delta
+from rgbde.track.base import Observation, object_in_view
+
+
+class EventDeltaPredictor(Protocol):
+    def predict(self, events: np.ndarray, t0_us: int, t1_us: int,
+                T_event_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class FrameDeltaPredictor(Protocol):
+    def predict(self, rgb: np.ndarray, depth: np.ndarray,
+                T_rgb_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class _PoseTracker:
+    name = "base"
+
+    def __init__(self, rgb_camera):
+        self.rgb_camera = rgb_camera
+        self.T = np.eye(4)
+        self.lost = False
+
+    def reset(self, T_rgb_obj: np.ndarray) -> None:
+        self.T = np.array(T_rgb_obj, dtype=np.float64)
+        self.lost = False
+
+    def _accept(self, T_new: np.ndarray) -> np.ndarray:
+        """Keep a finite pose in front of the camera; otherwise keep the old one and flag lost."""
+        if np.all(np.isfinite(T_new)) and T_new[2, 3] > 0:
+            self.T = T_new
+        self.lost = not object_in_view(self.rgb_camera, self.T)
+        return self.T.copy()
+
+
+def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation, T: np.ndarray,
+                       iterations: int) -> np.ndarray:
+    """Apply the frame net ``iterations`` times (Garon et al. use 3)."""
+    for _ in range(iterations):
+        t_d, r_d = predictor.predict(observation.rgb, observation.depth, T)
+        T = apply_delta(T, t_d, r_d)
+    return T
+
+
+def event_step(predictor: EventDeltaPredictor, observation: Observation, T_rgb_obj: np.ndarray,
+               T_event_rgb: np.ndarray) -> np.ndarray:
+    """One event-net update in the RGB frame: predict in the event frame, rotate the delta to RGB."""
+    T_event_obj = compose(T_event_rgb, T_rgb_obj)
+    t_e, r_e = predictor.predict(observation.events, observation.t0_us, observation.t1_us, T_event_obj)
+    t_rgb, r_rgb = rotate_delta(invert(T_event_rgb), t_e, r_e)
+    return apply_delta(T_rgb_obj, t_rgb, r_rgb)
+
+
+class FrameTracker(_PoseTracker):
+    """Garon et al.'s RGB-D tracker: the frame net, ``iterations`` times per frame."""
+
+    name = "frame"
+
+    def __init__(self, predictor: FrameDeltaPredictor, rgb_camera, *, iterations: int = 3):
+        super().__init__(rgb_camera)
+        self.predictor = predictor
+        self.iterations = iterations
+
+    def step(self, observation: Observation) -> np.ndarray:
+        if observation.rgb is None or observation.depth is None or not object_in_view(self.rgb_camera, self.T):
+            self.lost = True
+            return self.T.copy()
+        return self._accept(refine_with_frames(self.predictor, observation, self.T, self.iterations))
+
+
+class EventTracker(_PoseTracker):
+    """The event net alone on the last window of events."""
+
+    name = "event"
+
+    def __init__(self, predictor: EventDeltaPredictor, rgb_camera, T_event_rgb: np.ndarray):
+        super().__init__(rgb_camera)
+        self.predictor = predictor
+        self.T_event_rgb = np.asarray(T_event_rgb, dtype=np.float64)
+
+    def step(self, observation: Observation) -> np.ndarray:
+        return self._accept(event_step(self.predictor, observation, self.T, self.T_event_rgb))
+
+
+class CascadeTracker(_PoseTracker):
+    """RGB-D-E: the event delta first (brought into the RGB frame), then the frame net refines."""
+
+    name = "cascade"
+
+    def __init__(self, event_predictor: EventDeltaPredictor, frame_predictor: FrameDeltaPredictor, rgb_camera,
+                 T_event_rgb: np.ndarray, *, iterations: int = 3):
+        super().__init__(rgb_camera)
+        self.event_predictor = event_predictor
+        self.frame_predictor = frame_predictor
+        self.T_event_rgb = np.asarray(T_event_rgb, dtype=np.float64)
+        self.iterations = iterations
+
+    def step(self, observation: Observation) -> np.ndarray:
+        T = event_step(self.event_predictor, observation, self.T, self.T_event_rgb)
+        if observation.rgb is not None and observation.depth is not None and object_in_view(self.rgb_camera, T):
+            T = refine_with_frames(self.frame_predictor, observation, T, self.iterations)
+        return self._accept(T)
+
+
+class OracleEventPredictor:
+    """Returns the true delta of the window (tests and upper bounds).
+
+    ``pose_at(t_us) -> T_rgb_obj`` gives the ground truth at any time.
+    """
+
+    def __init__(self, pose_at, T_event_rgb: np.ndarray):
+        self.pose_at = pose_at
+        self.T_event_rgb = np.asarray(T_event_rgb, dtype=np.float64)
+
+    def predict(self, events, t0_us, t1_us, T_event_obj):
+        from rgbde.geometry import delta_between
+
+        return delta_between(T_event_obj, compose(self.T_event_rgb, self.pose_at(t1_us)))
+
+
+class OracleFramePredictor:
+    """Returns the delta to the true pose of the current frame, clipped to ``max_m``/``max_rad``.
+
+    The clip models the frame net's range (Garon's net cannot recover more than
+    about 2 cm between frames). ``pose_at(index)`` gives the frame's truth;
+    call ``set_frame(index)`` before each step.
+    """
+
+    def __init__(self, pose_of_frame, *, max_m: float = np.inf, max_rad: float = np.inf):
+        self.pose_of_frame = pose_of_frame
+        self.max_m = max_m
+        self.max_rad = max_rad
+        self.index = 0
+
+    def set_frame(self, index: int) -> None:
+        self.index = index
+
+    def predict(self, rgb, depth, T_rgb_obj):
+        from rgbde.geometry import delta_between
+
+        t_d, r_d = delta_between(T_rgb_obj, self.pose_of_frame(self.index))
+        n_t, n_r = np.linalg.norm(t_d), np.linalg.norm(r_d)
+        if n_t > self.max_m:
+            t_d = t_d * (self.max_m / n_t)
+        if n_r > self.max_rad:
+            r_d = r_d * (self.max_rad / n_r)
+        return t_d, r_d

@@ -1,0 +1,85 @@
+"""Plots for people: per-frame error vs object speed (paper Fig. 4), failure bars."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def error_vs_speed_plot(results, path: str | os.PathLike, *, bin_mm: float = 5.0) -> Path:
+    """Median translation and rotation error per speed bin, one line per tracker (reset every frame).
+
+    ``results``: list of ``SequenceResult`` with ``per_frame`` runs.
+    """
+    from rgbde.io.atomic import atomic_write_path
+
+    plt = _pyplot()
+    trackers = list(results[0].per_frame) if results else []
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=110)
+    for t in trackers:
+        speed = np.concatenate([r.speed_mm_per_frame[r.per_frame[t].kept[1:]] for r in results])
+        te = np.concatenate([r.per_frame[t].trans_err_m[1:] for r in results]) * 1e3
+        re = np.concatenate([r.per_frame[t].rot_err_deg[1:] for r in results])
+        if speed.size == 0:
+            continue
+        edges = np.arange(0, speed.max() + bin_mm, bin_mm)
+        idx = np.digitize(speed, edges) - 1
+        centres, mt, mr = [], [], []
+        for b in range(len(edges)):
+            sel = idx == b
+            if sel.sum() >= 3:
+                centres.append(edges[b] + bin_mm / 2)
+                mt.append(np.median(te[sel]))
+                mr.append(np.median(re[sel]))
+        axes[0].plot(centres, mt, marker="o", label=t)
+        axes[1].plot(centres, mr, marker="o", label=t)
+    axes[0].set(xlabel="object translation [mm/frame]", ylabel="translation error [mm] (median)",
+                title="per-frame translation error vs speed")
+    axes[1].set(xlabel="object translation [mm/frame]", ylabel="rotation error [deg] (median)",
+                title="per-frame rotation error vs speed")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_write_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def failures_plot(summary: dict, path: str | os.PathLike) -> Path:
+    """Grouped bars: failures per tracker at each frame rate (the paper's Table 1 as a picture)."""
+    from rgbde.io.atomic import atomic_write_path
+
+    plt = _pyplot()
+    fps_list = list(summary["frames"])
+    trackers = list(summary["failures"])
+    x = np.arange(len(fps_list))
+    width = 0.8 / max(1, len(trackers))
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
+    for k, t in enumerate(trackers):
+        vals = [summary["failures"][t][f] for f in fps_list]
+        ax.bar(x + k * width - 0.4 + width / 2, vals, width, label=t)
+    ax.set_xticks(x, [f"{f} fps" for f in fps_list])
+    ax.set_ylabel("tracking failures")
+    ax.set_title(f"failures over {summary['frames'][fps_list[0]]} frames at {fps_list[0]} fps")
+    ax.legend()
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_write_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path

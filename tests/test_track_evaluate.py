@@ -1,0 +1,56 @@
+"""End-to-end smoke run: simulate a short sequence, evaluate icp and an oracle cascade, write outputs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rgbde.cli.main import main
+from rgbde.io import load_sequence
+from rgbde.synth.sequence import SequenceConfig, simulate_sequence
+from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
+from rgbde.track.learned import CascadeTracker, OracleEventPredictor, OracleFramePredictor
+
+
+@pytest.fixture(scope="module")
+def seq_path(tmp_path_factory):
+    cfg = SequenceConfig(seconds=0.4, seed=3, motion="fast", rgb_scale=0.5, kinect_depth=True)
+    return simulate_sequence(tmp_path_factory.mktemp("ev") / "fast.h5", cfg, progress=False)
+
+
+def oracle_cascade(seq):
+    frame = OracleFramePredictor(lambda i: seq.T_rgb_obj[i], max_m=0.02, max_rad=np.deg2rad(20))
+    t_us = np.asarray(seq.frame_t_us)
+
+    def pose_at(t):  # truth at any frame time
+        return seq.T_rgb_obj[int(np.searchsorted(t_us, t))]
+
+    tracker = CascadeTracker(OracleEventPredictor(pose_at, seq.T_event_rgb), frame, seq.rgb_camera, seq.T_event_rgb)
+    tracker.before_step = frame.set_frame
+    return tracker
+
+
+def test_evaluate_icp_and_oracle_cascade(seq_path):
+    from rgbde.track.factory import tracker_factory
+
+    with load_sequence(seq_path) as seq:
+        results = evaluate_sequences({"fast": seq}, {"icp": tracker_factory("icp"), "oracle": oracle_cascade},
+                                     (30, 15), progress=False)
+    s = summarise(results)
+    assert s["frames"] == {"30": 12, "15": 6}
+    assert s["failures"]["oracle"] == {"30": 0, "15": 0}
+    assert s["mean_trans_err_mm"]["oracle"]["30"] < 1e-6
+    assert s["failures"]["icp"]["30"] <= 12
+    assert "| oracle | 0 | 0 |" in failure_table(s)
+
+
+def test_evaluate_cli_writes_results_plots_and_video(seq_path, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["evaluate", "--data", str(seq_path), "--trackers", "icp", "--fps", "30,15", "--out", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary["failures"]["icp"]) == {"30", "15"}
+    for name in ("results.json", "failures.png", "error_vs_speed.png", "fast_overlay.mp4"):
+        assert (out / name).stat().st_size > 500, name
+    assert main(["track", "--data", str(seq_path), "--tracker", "icp", "--out", str(tmp_path / "p.npy")]) == 0
+    assert np.load(tmp_path / "p.npy").shape == (13, 4, 4)
