@@ -50,4 +50,5 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
 def test_parser_lists_only_implemented_commands():
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    assert set(sub.choices) == set(COMMANDS)
+    # `evaluate`'s module also adds `track`.
+    assert set(sub.choices) == set(COMMANDS) | {"track"}
