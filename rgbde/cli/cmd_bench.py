@@ -10,7 +10,7 @@ import platform
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="benchmark stages (render, events, all); medians after warm-up",
+        help="benchmark stages (render, events, track, all); medians after warm-up",
         description="Time rgbde's stages on this machine: medians over repeated runs after a warm-up, "
         "with peers timed in the same run where they are installed.",
     )
@@ -32,7 +32,13 @@ def _bench_events(repeats):
     return bench_events(**({} if repeats is None else {"repeats": repeats}))
 
 
-_STAGES = {"render": _bench_render, "events": _bench_events}
+def _bench_track(repeats):
+    from rgbde.bench.track import bench_track
+
+    return bench_track(**({} if repeats is None else {"repeats": repeats}))
+
+
+_STAGES = {"render": _bench_render, "events": _bench_events, "track": _bench_track}
 
 
 def machine() -> dict:

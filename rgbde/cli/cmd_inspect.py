@@ -15,7 +15,9 @@ def register(sub) -> None:
         "frame count and rate, duration, image sizes, event count and rate, and object speed "
         "statistics from the ground-truth poses.",
     )
-    p.add_argument("path", type=Path, help="sequence .h5 file or paper-layout folder")
+    p.add_argument("path", type=Path,
+                   help="a sequence (.h5 or paper-layout folder) or a recording: Azure Kinect .mkv, "
+                        "DAVIS .aedat4, DSEC-style events .h5, RPG events .txt")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--png", type=Path, default=None,
                    help="also draw a panel (events, last timestamps, RGB, depth) of --frame to this PNG")
@@ -26,7 +28,16 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from rgbde.io import load_sequence
     from rgbde.io.stats import sequence_stats
+    from rgbde.recordings import inspect_recording
 
+    info = inspect_recording(args.path)
+    if info is not None:  # a raw recording, not a sequence
+        if args.json:
+            print(json.dumps(info, indent=2, default=_jsonable))
+        else:
+            print(f"{args.path}")
+            _print_table(info)
+        return 0
     with load_sequence(args.path) as seq:
         stats = sequence_stats(seq)
         if args.png is not None:

@@ -65,6 +65,11 @@ def us_from_s(t_s):
     return np.rint(np.asarray(t_s, dtype=np.float64) * US_PER_S).astype(np.int64)
 
 
+def us_from_ns(t_ns):
+    """Integer nanoseconds -> integer microseconds (int64, floor division)."""
+    return np.asarray(t_ns, dtype=np.int64) // 1000
+
+
 def s_from_us(t_us):
     """Integer microseconds -> seconds (float64)."""
     return np.asarray(t_us, dtype=np.float64) / US_PER_S

@@ -1,0 +1,59 @@
+"""``rgbde convert``: a Kinect MKV + an event recording + a rig file -> a sequence; or event file -> event file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="build a sequence from an Azure Kinect .mkv and an event file (or convert an event file)",
+        description="With --kinect: read the Azure Kinect recording (colour, depth, factory calibration), "
+        "register depth into the colour camera, pair the frames with the events in time (the rig file's "
+        "sync section, or the paper's rule delta = floor(t0 * fps)) and write a sequence: an rgbde .h5 "
+        "file (streamed) or, for any other OUT, a folder in the paper's layout. Without --kinect: convert "
+        "the event file given by --events to the format of OUT (.h5 DSEC-style, .txt RPG text, .npz the "
+        "paper's fevents). Formats: docs/recordings.md.",
+    )
+    p.add_argument("--kinect", type=Path, metavar="REC.mkv", help="Azure Kinect recording (k4arecorder .mkv)")
+    p.add_argument("--events", type=Path, required=True, metavar="EVENTS",
+                   help="event file: .aedat4 (DV), .h5 (DSEC-style), .txt (RPG 't x y p', seconds) or .npz")
+    p.add_argument("--rig", type=Path, metavar="rig.json",
+                   help="rig file: event camera, extrinsics, optional depth correction and sync (needed with --kinect)")
+    p.add_argument("--poses", type=Path, metavar="POSES.npy",
+                   help="ground truth, one per capture: (N, 4, 4) T_rgb_obj [m, OpenCV axes] or the paper's (N, 6)")
+    p.add_argument("--out", type=Path, required=True, metavar="OUT",
+                   help="sequence .h5 file or paper-layout folder; or, without --kinect, the event file to write")
+    p.add_argument("--sensor-size", type=int, nargs=2, metavar=("W", "H"),
+                   help="event sensor size, for event files that do not store it")
+    p.add_argument("--max-frames", type=int, help="keep only the first N captures")
+    p.add_argument("--no-aps", action="store_true", help="do not copy the APS frames of an AEDAT 4 file")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbde.errors import InputError
+    from rgbde.recordings.convert import convert_events, convert_recording
+
+    quiet = args.json
+    if args.kinect is None:
+        if args.rig is not None or args.poses is not None:
+            raise InputError("--kinect", "--rig and --poses need --kinect (a sequence is built from a recording)")
+        summary = convert_events(args.events, args.out, overwrite=args.overwrite,
+                                 sensor_size=None if args.sensor_size is None else tuple(args.sensor_size))
+        if not quiet:
+            print(f"wrote {summary['out']} ({summary['num_events']} events)")
+    else:
+        if args.rig is None:
+            raise InputError("--rig", "is needed with --kinect: it gives the event camera and T_event_rgb")
+        summary = convert_recording(args.kinect, args.events, args.rig, args.out, poses=args.poses,
+                                    overwrite=args.overwrite, max_frames=args.max_frames, with_aps=not args.no_aps,
+                                    log=None if quiet else print)
+    if quiet:
+        print(json.dumps(summary, indent=2))
+    return 0
