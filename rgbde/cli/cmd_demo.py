@@ -1,50 +1,85 @@
-"""``rgbde demo``: what exists so far, end to end, offline, on a CPU, in about a minute."""
+"""``rgbde demo``: the main job end to end, offline, on a CPU, in a few minutes.
+
+Renders the embedded default object, simulates short fast-motion RGB-D-E
+sequences (the paper's hand-held motion with bursts up to ~1 m/s), tracks the
+object in them with the RGB-D tracker (frame), the RGB-D-E cascade and ICP
+using the shipped weights, and prints the paper's failure table at 30, 15 and
+10 fps, with plots and an overlay video.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="render the default object, simulate a short sequence and inspect it",
-                       description="Render the embedded default object over a background photo, simulate a "
-                       "short RGB-D-E sequence with ground truth, and summarise it. Writes into OUT.")
+    p = sub.add_parser("demo", help="simulate fast-motion sequences, track them (frame, cascade, icp), "
+                                    "print the failure table, write plots and a video",
+                       description="Render the default object, simulate fast-motion RGB-D-E sequences with "
+                       "ground truth, run the frame, cascade and icp trackers with the shipped weights, and "
+                       "write the failure table, plots and an overlay video into OUT.")
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder")
-    p.add_argument("--seconds", type=float, default=1.0, help="sequence duration [s]")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--sequences", type=int, default=2, help="number of simulated sequences")
+    p.add_argument("--seconds", type=float, default=4.0, help="duration of each sequence [s]")
+    p.add_argument("--seed", type=int, default=1, help="seed of the first sequence (the others follow)")
+    p.add_argument("--trackers", default="frame,cascade,icp", help="comma-separated trackers")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.cli import cmd_render
+    from rgbde.cli.cmd_evaluate import _write_outputs
     from rgbde.io import load_sequence
-    from rgbde.io.stats import sequence_stats
+    from rgbde.learn.weights import shipped_path
     from rgbde.synth.sequence import SequenceConfig, simulate_sequence
+    from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
+    from rgbde.track.factory import tracker_factory
     from rgbde.viz.panel import frame_panel
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print("1/3 rendering the default object")
-    render_args = argparse.Namespace(translation=[0.0, 0.0, 0.6], rotvec_deg=[165.0, 45.0, 0.0], camera="kinect",
-                                     background="coffee", background_distance=1.2, ambient=0.4,
-                                     out=out / "render.png")
-    cmd_render.run(render_args)
+    print("1/4 rendering the default object")
+    cmd_render.run(argparse.Namespace(translation=[0.0, 0.0, 0.6], rotvec_deg=[165.0, 45.0, 0.0], camera="kinect",
+                                      background="coffee", background_distance=1.2, ambient=0.4,
+                                      out=out / "render.png"))
 
-    print(f"2/3 simulating a {args.seconds:g} s sequence (RGB-D 30 fps, events, APS, ground truth)")
-    seq_path = simulate_sequence(out / "sequence.h5", SequenceConfig(seconds=args.seconds, seed=args.seed,
-                                                                     rgb_scale=0.5), overwrite=True)
+    print(f"2/4 simulating {args.sequences} sequence(s) of {args.seconds:g} s with the paper's fast hand-held motion")
+    paths = []
+    for k in range(args.sequences):
+        path = out / f"paper_motion_seed{args.seed + k}.h5"
+        cfg = SequenceConfig(seconds=args.seconds, seed=args.seed + k, motion="paper", rgb_scale=0.5,
+                             exposure_s=0.008, kinect_depth=True)
+        if not path.exists():  # a re-run reuses what it made
+            simulate_sequence(path, cfg)
+        paths.append(path)
 
-    print("3/3 inspecting it")
-    with load_sequence(seq_path) as seq:
-        stats = sequence_stats(seq)
-        frame_panel(seq, seq.num_frames - 1, out / "panel.png")
-    (out / "sequence_stats.json").write_text(json.dumps(stats, indent=2) + "\n")
-    from rgbde.cli.cmd_inspect import _print_table
+    trackers = [t.strip() for t in args.trackers.split(",") if t.strip()]
+    have_weights = shipped_path("event").exists() and shipped_path("frame").exists()
+    if not have_weights:
+        print("   (no shipped weights in rgbde/weights/: running icp only)")
+        trackers = [t for t in trackers if t == "icp"] or ["icp"]
+    print(f"3/4 tracking with {', '.join(trackers)} at 30, 15 and 10 fps (paper protocol)")
+    sequences = {p.stem: load_sequence(p) for p in paths}
+    try:
+        results = evaluate_sequences(sequences, {t: tracker_factory(t) for t in trackers}, (30, 15, 10))
+        summary = summarise(results)
+        summary["protocol"] = "paper"
+        print("4/4 writing results, plots and the overlay video")
+        _write_outputs(out, summary, results, sequences, skip_video=True)  # one video below, not one per sequence
+        from rgbde.assets import default_object
+        from rgbde.viz.video import overlay_video
 
-    print(str(seq_path))
-    _print_table(stats)
-    print(f"\nwrote {out}/render.png, render_depth.png, sequence.h5, panel.png, sequence_stats.json")
+        first = results[0]
+        overlay_video(sequences[first.name], {t: first.runs[t][30] for t in first.runs},
+                      out / f"{first.name}_overlay.mp4", mesh=default_object().mesh)
+        seq = sequences[first.name]
+        frame_panel(seq, seq.num_frames // 2, out / "panel.png")
+    finally:
+        for s in sequences.values():
+            s.close()
+    print()
+    print(failure_table(summary))
+    print(f"\nwrote into {out}/: render.png, panel.png, results.json, failures.png, error_vs_speed.png, "
+          f"{first.name}_overlay.mp4, and the sequences (*.h5)")
     return 0
-

@@ -29,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--protocol", choices=["paper", "released"], default="paper",
                    help="paper (default) or the authors' released script (0.3 m, reset after 7 failures)")
     p.add_argument("--out", type=Path, default=None, help="folder for results.json, plots and videos")
+    _weights_args(p)
     p.add_argument("--no-video", action="store_true", help="skip the overlay videos")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run_evaluate)
@@ -40,7 +41,17 @@ def register(sub) -> None:
     q.add_argument("--tracker", default="cascade", help="frame, event, cascade or icp")
     q.add_argument("--out", type=Path, required=True, help="output .npy of poses")
     q.add_argument("--video", type=Path, default=None, help="also write an overlay MP4")
+    _weights_args(q)
     q.set_defaults(func=run_track)
+
+
+def _weights_args(p) -> None:
+    p.add_argument("--event-weights", type=Path, default=None, help="event net .safetensors (default: shipped)")
+    p.add_argument("--frame-weights", type=Path, default=None, help="RGB-D net .safetensors (default: shipped)")
+
+
+def _weights(args) -> dict:
+    return {k: v for k, v in (("event", args.event_weights), ("frame", args.frame_weights)) if v is not None}
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -49,7 +60,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from rgbde.track.factory import tracker_factory
     from rgbde.track.protocol import Protocol
 
-    factories = {t: tracker_factory(t) for t in args.trackers}
+    factories = {t: tracker_factory(t, weights=_weights(args)) for t in args.trackers}
     sequences = {}
     try:
         for path in args.data:
@@ -104,7 +115,7 @@ def run_track(args: argparse.Namespace) -> int:
     from rgbde.track.protocol import Protocol
 
     with load_sequence(args.data) as seq:
-        tracker = tracker_factory(args.tracker)(seq)
+        tracker = tracker_factory(args.tracker, weights=_weights(args))(seq)
         # No resets: thresholds that never trigger.
         never = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf)
         run = track_sequence(tracker, seq, protocol=never)

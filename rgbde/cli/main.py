@@ -8,7 +8,8 @@ import sys
 from rgbde.errors import RgbdeError
 
 # Sub-command modules; each has ``register(subparsers)`` and sets ``func``.
-COMMANDS = ("render", "calibrate", "simulate", "convert", "inspect", "evaluate", "bench", "demo")
+COMMANDS = ("render", "calibrate", "simulate", "convert", "inspect", "dataset", "train", "validate", "export",
+            "evaluate", "bench", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:

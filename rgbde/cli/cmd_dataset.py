@@ -1,0 +1,56 @@
+"""``rgbde dataset``: training samples for the event or RGB-D net, as shard files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rgbde.errors import InputError
+
+
+def parse_shard(text: str) -> tuple[list[int] | None, int]:
+    """``"K/M"`` -> ([K], M); ``"all/M"`` -> (None, M)."""
+    try:
+        k, m = text.split("/")
+        num = int(m)
+        if num < 1:
+            raise ValueError
+        if k == "all":
+            return None, num
+        shard = int(k)
+        if not 0 <= shard < num:
+            raise ValueError
+        return [shard], num
+    except ValueError:
+        raise InputError("--shard", f"expected K/M with 0 <= K < M (or all/M), got {text!r}") from None
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "dataset", help="generate training samples (event spike tensors or RGB-D pairs) into shard files",
+        description="Write shard K of M of a dataset of N samples. The same seed and shard always give the "
+                    "same bytes; files are written atomically and shards that already exist and validate are "
+                    "skipped, so a killed run resumes and shards can run in parallel under any scheduler "
+                    "(xargs -P, an array job).")
+    p.add_argument("kind", choices=["event", "frame"], help="which network the samples train")
+    p.add_argument("--n", type=int, required=True, help="total number of samples of the dataset")
+    p.add_argument("--seed", type=int, default=0, help="dataset seed")
+    p.add_argument("--shard", default="all/1", help="K/M: write shard K of M (0-based); all/M: every shard")
+    p.add_argument("--config", default="paper", help="data scale preset: paper or cpu (input size)")
+    p.add_argument("--out", type=Path, required=True, help="dataset folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbde.learn import registry, shards
+
+    if args.n < 1:
+        raise InputError("--n", f"must be >= 1, got {args.n}")
+    which, num = parse_shard(args.shard)
+    cfg = registry.data_config(args.kind, args.config)
+    paths = shards.write_dataset(args.out, args.kind, cfg, n=args.n, seed=args.seed, shards=which,
+                                 num_shards=num, progress=not args.no_progress)
+    for path in paths:
+        print(path)
+    return 0

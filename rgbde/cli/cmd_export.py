@@ -1,0 +1,28 @@
+"""``rgbde export``: a weights file to ONNX, checked against PyTorch with onnxruntime."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", help="export network weights to ONNX (checked against PyTorch)",
+                       description="Export a weights file (default: the shipped weights of KIND) to ONNX with a "
+                                   "dynamic batch axis, run it with onnxruntime on random inputs and compare with "
+                                   "PyTorch.")
+    p.add_argument("kind", choices=["event", "frame"], help="which network")
+    p.add_argument("--weights", type=Path, help="weights file (default: rgbde/weights/<kind>.safetensors)")
+    p.add_argument("--out", type=Path, required=True, help="output .onnx file")
+    p.add_argument("--atol", type=float, default=1e-3, help="largest accepted output difference")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbde.learn.weights import export_onnx, load_weights, shipped_path
+
+    path = args.weights or shipped_path(args.kind)
+    load_weights(path, kind=args.kind)  # a clear error for the wrong kind before exporting
+    r = export_onnx(path, args.out, atol=args.atol)
+    print(f"wrote {r['path']} (max |onnxruntime - PyTorch| = {r['max_abs_diff']:.2e})")
+    return 0

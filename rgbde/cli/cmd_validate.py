@@ -1,0 +1,39 @@
+"""``rgbde validate``: errors of trained weights on fresh samples, beside the zero-delta predictor."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("validate", help="check trained weights on fresh samples against the zero-delta predictor",
+                       description="Generate N fresh samples with the given seed (and the data config stored in "
+                                   "the weights) and print the mean translation error [mm] and rotation error "
+                                   "[deg] of the predicted pose deltas, and those of predicting no motion.")
+    p.add_argument("kind", choices=["event", "frame"], help="which network")
+    p.add_argument("--samples", type=int, default=500, help="number of fresh samples")
+    p.add_argument("--seed", type=int, default=123, help="seed of the fresh samples")
+    p.add_argument("--weights", type=Path, help="weights file (default: the shipped rgbde/weights/<kind>.safetensors)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rgbde.errors import InputError
+    from rgbde.learn.validate import validate
+
+    if args.samples < 1:
+        raise InputError("--samples", f"must be >= 1, got {args.samples}")
+    r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
+                 progress=not (args.no_progress or args.json))
+    if args.json:
+        print(json.dumps(r, sort_keys=True))
+    else:
+        print(f"{r['kind']} net on {r['samples']} fresh samples (seed {r['seed']}), weights {r['weights']}")
+        print(f"  network:    {r['trans_err_mm']:7.2f} mm  {r['rot_err_deg']:6.2f} deg")
+        print(f"  zero delta: {r['zero_trans_err_mm']:7.2f} mm  {r['zero_rot_err_deg']:6.2f} deg")
+        print(f"  reduction:  {100 * r['trans_reduction']:6.1f} %   {100 * r['rot_reduction']:6.1f} %")
+    return 0

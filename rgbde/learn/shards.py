@@ -1,0 +1,343 @@
+"""Datasets of training samples as self-describing shard files, and an on-the-fly twin.
+
+Sample ``i`` of a dataset with seed ``S`` is a pure function of ``(kind, config,
+S, i)``: its generator is seeded by ``SeedSequence([S, i])``, and samples that
+share a background (the event kind's groups of 10) draw it from
+``SeedSequence([S, group, BACKGROUND_STREAM])``. So shard ``K`` of ``M`` (samples
+``[K N // M, (K + 1) N // M)``) always holds the same bytes, whichever machine or
+scheduler makes it, and the shards of one dataset need no coordinator.
+
+Shard file ``<kind>-<K:05d>-of-<M:05d>.shard``: the magic ``RGBDESH1``, an
+8-byte little-endian header length, a JSON header (sorted keys: kind, seed,
+sizes, data config, array layout, per-array statistics, SHA-256 of the
+payload), then each array C-ordered at a 64-byte aligned offset. Arrays are
+stacked samples: the kind's input keys (float16) and ``label`` ((n, 6)
+float32). Files are written to a temporary sibling and renamed (atomic); an
+existing shard that validates is skipped, so a killed job resumes where it
+stopped. Reading memory-maps the arrays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rgbde.errors import InputError
+from rgbde.io.atomic import atomic_write_path
+from rgbde.learn import registry
+
+MAGIC = b"RGBDESH1"
+FORMAT_VERSION = 1
+ALIGN = 64
+BACKGROUND_STREAM = 0x42470000  # distinguishes background seeds from sample seeds
+_NAME = re.compile(r"^(?P<kind>[a-z]+)-(?P<k>\d{5})-of-(?P<m>\d{5})\.shard$")
+
+
+# ---------------------------------------------------------------- samples
+
+
+def shard_range(n: int, shard: int, num_shards: int) -> tuple[int, int]:
+    """Sample indices ``[start, stop)`` of shard ``shard`` of ``num_shards`` over ``n`` samples."""
+    if not (num_shards >= 1 and 0 <= shard < num_shards):
+        raise InputError("shard", f"need 0 <= K < M, got {shard}/{num_shards}")
+    return n * shard // num_shards, n * (shard + 1) // num_shards
+
+
+class SampleMaker:
+    """Makes sample ``i`` of a dataset (seeded per index); caches one background draw."""
+
+    def __init__(self, kind: str, cfg, seed: int, ctx=None):
+        self.spec = registry.kind_spec(kind)
+        self.kind = kind
+        self.cfg = cfg
+        self.seed = int(seed)
+        self._ctx = ctx
+        self._generate = self.spec.load("generate")
+        self._draw_background = self.spec.load("draw_background") if self.spec.draw_background else None
+        self._bg_key = None
+        self._bg = None
+
+    @property
+    def ctx(self):
+        if self._ctx is None:
+            from rgbde.learn.context import default_context
+
+            self._ctx = default_context()
+        return self._ctx
+
+    def __call__(self, index: int) -> dict:
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, int(index)]))
+        if self._draw_background is None:
+            return self._generate(rng, self.cfg, self.ctx)
+        group = int(index) // self.spec.samples_per_background
+        if self._bg_key != group:
+            bg_rng = np.random.default_rng(np.random.SeedSequence([self.seed, group, BACKGROUND_STREAM]))
+            self._bg = self._draw_background(bg_rng, self.cfg, self.ctx)
+            self._bg_key = group
+        return self._generate(rng, self.cfg, self.ctx, background=self._bg)
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.update(_ctx=None, _bg=None, _bg_key=None, _generate=None, _draw_background=None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._generate = self.spec.load("generate")
+        self._draw_background = self.spec.load("draw_background") if self.spec.draw_background else None
+
+
+# ---------------------------------------------------------------- file format
+
+
+def shard_name(kind: str, shard: int, num_shards: int) -> str:
+    return f"{kind}-{shard:05d}-of-{num_shards:05d}.shard"
+
+
+def _pad(n: int) -> int:
+    return (-n) % ALIGN
+
+
+def encode_shard(header: dict, arrays: dict[str, np.ndarray]) -> bytes:
+    """The bytes of a shard file (deterministic for equal inputs)."""
+    layout, chunks, offset = {}, [], 0
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        data = a.tobytes()
+        layout[name] = {"dtype": a.dtype.str, "shape": list(a.shape), "offset": offset, "nbytes": len(data)}
+        chunks.append(data + b"\0" * _pad(len(data)))
+        offset += len(data) + _pad(len(data))
+    payload = b"".join(chunks)
+    full = dict(header, format=FORMAT_VERSION, arrays=layout, sha256=hashlib.sha256(payload).hexdigest())
+    text = json.dumps(full, sort_keys=True, separators=(",", ":")).encode("utf-8")
+    text += b" " * _pad(len(MAGIC) + 8 + len(text))
+    return MAGIC + len(text).to_bytes(8, "little") + text + payload
+
+
+def read_header(path: str | os.PathLike) -> tuple[dict, int]:
+    """``(header, payload_offset)`` of a shard; ``InputError`` if it is not one."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(16)
+            if len(head) < 16 or head[:8] != MAGIC:
+                raise InputError(path, "not an rgbde shard (bad magic bytes)")
+            n = int.from_bytes(head[8:16], "little")
+            if n > 1 << 26:
+                raise InputError(path, f"corrupt shard header length {n}")
+            text = f.read(n)
+    except OSError as exc:
+        raise InputError(path, f"cannot read shard: {exc}") from None
+    if len(text) != n:
+        raise InputError(path, "truncated shard header")
+    try:
+        header = json.loads(text.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(path, f"corrupt shard header: {exc}") from None
+    if header.get("format") != FORMAT_VERSION:
+        raise InputError(path, f"unsupported shard format {header.get('format')!r}; expected {FORMAT_VERSION}")
+    return header, 16 + n
+
+
+def validate_shard(path: str | os.PathLike, *, expect: dict | None = None, check_hash: bool = True) -> dict:
+    """Check a shard's header, size, checksum and (optionally) header fields; returns the header.
+
+    ``expect`` maps header keys to required values (kind, seed, sizes, config);
+    a mismatch is an ``InputError`` naming the field.
+    """
+    path = Path(path)
+    header, start = read_header(path)
+    size = path.stat().st_size
+    try:
+        layout = header["arrays"]
+        end = max((a["offset"] + a["nbytes"] for a in layout.values()), default=0)
+    except (KeyError, TypeError):
+        raise InputError(path, "shard header lacks its array layout") from None
+    if size < start + end:
+        raise InputError(path, f"truncated shard: {size} bytes, header promises {start + end}")
+    for key, value in (expect or {}).items():
+        if header.get(key) != value:
+            raise InputError(path, f"shard {key} is {header.get(key)!r}, expected {value!r} (mismatched dataset)")
+    if check_hash:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            f.seek(start)
+            remaining = size - start
+            while remaining > 0:
+                block = f.read(min(1 << 24, remaining))
+                if not block:
+                    break
+                h.update(block)
+                remaining -= len(block)
+        if h.hexdigest() != header.get("sha256"):
+            raise InputError(path, "shard checksum mismatch (corrupt or partly written file)")
+    return header
+
+
+def load_shard(path: str | os.PathLike, *, check_hash: bool = False) -> tuple[dict, dict[str, np.ndarray]]:
+    """``(header, arrays)``; the arrays are read-only memory maps of the file."""
+    header = validate_shard(path, check_hash=check_hash)
+    _, start = read_header(path)
+    arrays = {}
+    for name, a in header["arrays"].items():
+        arrays[name] = np.memmap(path, dtype=np.dtype(a["dtype"]), mode="r", offset=start + a["offset"],
+                                 shape=tuple(a["shape"]))
+    return header, arrays
+
+
+# ---------------------------------------------------------------- writing
+
+
+def _stats(arrays: dict[str, np.ndarray]) -> dict:
+    return {name: {"max_abs": float(np.max(np.abs(a.astype(np.float32)))) if a.size else 0.0}
+            for name, a in sorted(arrays.items())}
+
+
+def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards: int) -> dict:
+    start, stop = shard_range(n, shard, num_shards)
+    return {
+        "kind": kind,
+        "seed": int(seed),
+        "n_total": int(n),
+        "shard": int(shard),
+        "num_shards": int(num_shards),
+        "start": start,
+        "count": stop - start,
+        "config": registry.config_to_dict(cfg),
+    }
+
+
+def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int, shard: int, num_shards: int,
+                progress: bool = True, maker: SampleMaker | None = None) -> tuple[Path, bool]:
+    """Write shard ``shard`` of ``num_shards`` into ``out_dir``; returns ``(path, written)``.
+
+    An existing file that validates against this dataset is kept (``written`` is
+    False); an invalid one is regenerated.
+    """
+    from tqdm import tqdm
+
+    spec = registry.kind_spec(kind)
+    out_dir = Path(out_dir)
+    path = out_dir / shard_name(kind, shard, num_shards)
+    header = dataset_header(kind, cfg, n=n, seed=seed, shard=shard, num_shards=num_shards)
+    if path.exists():
+        try:
+            validate_shard(path, expect={k: header[k] for k in ("kind", "seed", "n_total", "shard", "num_shards",
+                                                                   "config")})
+            return path, False
+        except InputError:
+            pass  # regenerate below
+    maker = maker or SampleMaker(kind, cfg, seed)
+    keys = (*spec.input_keys, "label")
+    columns: dict[str, list] = {k: [] for k in keys}
+    for i in tqdm(range(header["start"], header["start"] + header["count"]), desc=path.name, unit="sample",
+                  disable=not progress, mininterval=2.0):
+        sample = maker(i)
+        for k in keys:
+            columns[k].append(sample[k])
+    arrays = {}
+    for k in keys:
+        if not columns[k]:
+            raise InputError("n", f"shard {shard}/{num_shards} of {n} samples is empty")
+        arrays[k] = np.stack(columns[k]).astype(np.float32 if k == "label" else np.float16)
+    header["stats"] = _stats(arrays)
+    data = encode_shard(header, arrays)
+    with atomic_write_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+    return path, True
+
+
+def write_dataset(out_dir, kind: str, cfg, *, n: int, seed: int, shards: list[int] | None = None,
+                  num_shards: int = 1, progress: bool = True) -> list[Path]:
+    """Write the given shards (default: all) of a dataset, skipping valid existing ones."""
+    maker = SampleMaker(kind, cfg, seed)
+    out = []
+    for k in (range(num_shards) if shards is None else shards):
+        out.append(write_shard(out_dir, kind, cfg, n=n, seed=seed, shard=k, num_shards=num_shards,
+                               progress=progress, maker=maker)[0])
+    return out
+
+
+# ---------------------------------------------------------------- reading
+
+
+@dataclass
+class ShardedData:
+    """All shards of one dataset folder, memory-mapped."""
+
+    kind: str
+    seed: int
+    n_total: int
+    config: dict
+    inputs: dict[str, list[np.ndarray]]
+    labels: list[np.ndarray]
+    offsets: np.ndarray  # (num_shards + 1,) first global index of each shard
+    stats: dict
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def get(self, index: int) -> dict[str, np.ndarray]:
+        s = int(np.searchsorted(self.offsets, index, side="right") - 1)
+        j = index - int(self.offsets[s])
+        out = {k: v[s][j] for k, v in self.inputs.items()}
+        out["label"] = self.labels[s][j]
+        return out
+
+
+def open_dataset(folder: str | os.PathLike, *, kind: str | None = None, check_hash: bool = False,
+                 allow_partial: bool = False) -> ShardedData:
+    """Open every shard in ``folder``; they must form one dataset (same kind, seed, size, config).
+
+    Missing shards are an ``InputError`` unless ``allow_partial``.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "dataset folder does not exist")
+    files = sorted(p for p in folder.iterdir() if _NAME.match(p.name))
+    if not files:
+        raise InputError(folder, "no shard files (<kind>-KKKKK-of-MMMMM.shard) in this folder")
+    headers, arrays = [], []
+    for p in files:
+        h, a = load_shard(p, check_hash=check_hash)
+        headers.append(h)
+        arrays.append(a)
+    first = headers[0]
+    for p, h in zip(files, headers):
+        for key in ("kind", "seed", "n_total", "num_shards", "config"):
+            if h.get(key) != first.get(key):
+                raise InputError(p, f"shard {key} {h.get(key)!r} differs from {files[0].name}'s "
+                                    f"{first.get(key)!r} (mixed datasets in one folder)")
+        m = _NAME.match(p.name)
+        if int(m["k"]) != h["shard"] or int(m["m"]) != h["num_shards"] or m["kind"] != h["kind"]:
+            raise InputError(p, "file name disagrees with its header")
+    if kind is not None and first["kind"] != kind:
+        raise InputError(folder, f"dataset is of kind {first['kind']!r}, expected {kind!r}")
+    present = {h["shard"] for h in headers}
+    missing = sorted(set(range(first["num_shards"])) - present)
+    if missing and not allow_partial:
+        raise InputError(folder, f"missing shards {missing[:10]}{'...' if len(missing) > 10 else ''} "
+                                 f"of {first['num_shards']}")
+    spec = registry.kind_spec(first["kind"])
+    for p, h, a in zip(files, headers, arrays):
+        for k in (*spec.input_keys, "label"):
+            if k not in a or a[k].shape[0] != h["count"]:
+                raise InputError(p, f"shard lacks array {k!r} of {h['count']} samples")
+    counts = [h["count"] for h in headers]
+    stats = {}
+    for k in (*spec.input_keys, "label"):
+        stats[k] = {"max_abs": max(h["stats"][k]["max_abs"] for h in headers)}
+    return ShardedData(
+        kind=first["kind"], seed=first["seed"], n_total=first["n_total"], config=first["config"],
+        inputs={k: [a[k] for a in arrays] for k in spec.input_keys},
+        labels=[a["label"] for a in arrays],
+        offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        stats=stats,
+    )

@@ -1,0 +1,529 @@
+"""Training of either network (``rgbde train event|frame``): the paper's schedule, exact resume, DDP.
+
+The paper's schedule: Adam, lr 1e-3, batch 256, 40 epochs, lr x 0.3 every 8
+epochs, MSE on the normalised delta. Every epoch ends with a validation pass,
+a row of ``log.csv``, a new ``loss.png``, ``last.pt`` (everything needed to
+continue: model, optimiser, scheduler, epoch, every RNG state) and, when the
+validation loss improves, ``best.pt`` and ``best.safetensors`` (the shippable
+weights). All files are written atomically. Running the same command again
+after a kill continues from ``last.pt`` exactly as if never stopped: the
+batch order of epoch ``e`` depends only on ``(seed, e)``, dropout draws come
+from the saved torch RNG state.
+
+Multi-process: launch with ``torchrun --nproc_per_node=P -m rgbde.learn.train ...``
+(or the ``rgbde train`` entry point under torchrun); each process takes every
+P-th sample of the epoch's permutation and a batch of ``batch_size // P``;
+gradients are averaged by ``DistributedDataParallel`` (gloo on CPU, NCCL on
+CUDA). Rank 0 writes the files; each rank keeps its own RNG state file
+(``rng-rankR-epochE.pt``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rgbde.errors import InputError
+from rgbde.io.atomic import atomic_write_path
+from rgbde.learn import registry
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run. ``data_scale`` picks the data preset (input size) of the kind."""
+
+    data_scale: str = "paper"
+    input_size: int = 0  # 0: the data preset's input size
+    epochs: int = 40
+    batch_size: int = 256
+    lr: float = 1e-3
+    lr_step_epochs: int = 8
+    lr_gamma: float = 0.3
+    weight_decay: float = 0.0
+    val_fraction: float = 0.1  # held out of --data when no --val folder is given
+    max_val_samples: int = 5000
+    normalisation_samples: int = 512
+    num_workers: int = 0
+    threads: int = 0  # torch intra-op threads per process; 0 = torch's default
+    channels_last: bool = True
+    seed: int = 0
+    log_every_steps: int = 50
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "lr_step_epochs"):
+            if int(getattr(self, name)) < 1:
+                raise InputError(name, f"must be >= 1, got {getattr(self, name)}")
+        if not self.lr > 0:
+            raise InputError("lr", f"must be > 0, got {self.lr}")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise InputError("val_fraction", f"must lie in [0, 1), got {self.val_fraction}")
+
+
+#: Config keys a resumed run may change: speed only, or ``epochs`` (the first E
+#: epochs do not depend on how many follow, so a finished run can be extended).
+RUNTIME_KEYS = frozenset({"num_workers", "threads", "log_every_steps", "epochs"})
+
+#: The two named configurations. ``cpu`` is sized by measurement on a 2-core
+#: machine (docs/training.md): 100 x 100 event tensors, batch 64 (more updates
+#: per sample seen), 6 epochs with the lr cut by 0.3 every 2 (the paper's
+#: 40/8 schedule compressed to what an hour of two shared cores allows).
+TRAIN_PRESETS: dict[str, dict] = {
+    "paper": {},
+    "cpu": {"data_scale": "cpu", "epochs": 6, "batch_size": 64, "lr_step_epochs": 2, "max_val_samples": 2000},
+}
+
+
+def train_config(name_or_path: str | os.PathLike, **overrides) -> TrainConfig:
+    """``paper``, ``cpu`` or a JSON file ``{"base": "paper"|"cpu", key: value, ...}``.
+
+    Unknown keys (in the file or in ``overrides``) are an ``InputError`` listing the valid ones.
+    """
+    text = str(name_or_path)
+    if text in TRAIN_PRESETS:
+        values = dict(TRAIN_PRESETS[text])
+        where = f"config {text}"
+    else:
+        path = Path(text)
+        if not path.is_file():
+            raise InputError(path, f"no such config file (named configs: {sorted(TRAIN_PRESETS)})")
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise InputError(path, f"not valid JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise InputError(path, "expected a JSON object of config keys")
+        base = data.pop("base", "paper")
+        if base not in TRAIN_PRESETS:
+            raise InputError(path, f"unknown base {base!r}; expected one of {sorted(TRAIN_PRESETS)}")
+        values = {**TRAIN_PRESETS[base], **data}
+        where = str(path)
+    values.update(overrides)
+    return registry.config_from_dict(TrainConfig, values, where=where)
+
+
+# ---------------------------------------------------------------- data
+
+
+class ArrayDataset:
+    """Map-style dataset over a ``ShardedData`` (or any ``get(i) -> dict``) restricted to ``indices``."""
+
+    def __init__(self, source, indices, input_keys):
+        self.source = source
+        self.indices = np.asarray(indices, dtype=np.int64)
+        self.input_keys = tuple(input_keys)
+
+    def __len__(self):
+        return len(self.indices)
+
+    def __getitem__(self, i):
+        import torch
+
+        sample = self.source.get(int(self.indices[i]))
+        out = tuple(torch.from_numpy(np.array(sample[k], dtype=np.float32)) for k in self.input_keys)
+        return out + (torch.from_numpy(np.array(sample["label"], dtype=np.float32)),)
+
+
+class OnTheFlySource:
+    """``get(i)`` generates sample ``i`` of a dataset (inside each DataLoader worker)."""
+
+    def __init__(self, kind: str, cfg, seed: int, n: int):
+        from rgbde.learn.shards import SampleMaker
+
+        self.maker = SampleMaker(kind, cfg, seed)
+        self.n = int(n)
+        self.stats = None
+
+    def __len__(self):
+        return self.n
+
+    def get(self, i: int) -> dict:
+        return self.maker(i)
+
+
+def epoch_order(n: int, seed: int, epoch: int) -> np.ndarray:
+    """The permutation of ``range(n)`` used in ``epoch`` (a function of seed and epoch only)."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(epoch), 0x5EED])).permutation(n)
+
+
+def rank_batches(n: int, seed: int, epoch: int, batch_size: int, rank: int, world: int) -> list[np.ndarray]:
+    """This rank's batches of positions for ``epoch``: full global batches only, each split over ranks."""
+    order = epoch_order(n, seed, epoch)
+    per_rank = batch_size // world
+    if per_rank < 1:
+        raise InputError("batch_size", f"{batch_size} is smaller than the {world} processes")
+    steps = n // (per_rank * world)
+    if steps < 1:
+        raise InputError("data", f"{n} training samples do not fill one batch of {per_rank * world}")
+    order = order[: steps * per_rank * world].reshape(steps, world, per_rank)
+    return [order[s, rank] for s in range(steps)]
+
+
+# ---------------------------------------------------------------- distributed
+
+
+@dataclass(frozen=True)
+class Dist:
+    rank: int = 0
+    world: int = 1
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def init_distributed() -> Dist:
+    """Join the process group torchrun describes (env ``WORLD_SIZE`` > 1), gloo unless CUDA."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return Dist()
+    import torch
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return Dist(dist.get_rank(), dist.get_world_size())
+
+
+# ---------------------------------------------------------------- files
+
+
+def _save_torch(obj, path: Path) -> None:
+    import torch
+
+    with atomic_write_path(path) as tmp:
+        torch.save(obj, tmp)
+
+
+def _rng_path(out: Path, rank: int, epoch: int) -> Path:
+    return out / f"rng-rank{rank}-epoch{epoch}.pt"
+
+
+def _rng_state() -> dict:
+    import torch
+
+    return {"torch": torch.get_rng_state()}
+
+
+def _set_rng_state(state: dict) -> None:
+    import torch
+
+    torch.set_rng_state(state["torch"])
+
+
+LOG_FIELDS = ("epoch", "lr", "train_loss", "val_loss", "val_trans_err_mm", "val_rot_err_deg", "epoch_seconds",
+              "train_samples_per_s")
+
+
+def _write_log(path: Path, rows: list[dict]) -> None:
+    with atomic_write_path(path) as tmp:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=LOG_FIELDS)
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: r[k] for k in LOG_FIELDS})
+
+
+def plot_losses(rows: list[dict], path: Path, title: str) -> None:
+    """Train and validation loss per epoch (log scale) into a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    e = [r["epoch"] for r in rows]
+    ax.plot(e, [r["train_loss"] for r in rows], "o-", label="train")
+    ax.plot(e, [r["val_loss"] for r in rows], "s-", label="validation")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (normalised delta)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    with atomic_write_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------- the run
+
+
+@dataclass
+class RunResult:
+    epochs_done: int
+    best_val_loss: float
+    rows: list[dict]
+    out: Path
+
+
+def _evaluate(model, loader, spec, device, channels_last, dist_: Dist):
+    import torch
+
+    model.eval()
+    preds, labels = [], []
+    with torch.no_grad():
+        for batch in loader:
+            *inputs, label = batch
+            inputs = [_to(x, device, channels_last) for x in inputs]
+            preds.append(model(*inputs).float().cpu())
+            labels.append(label)
+    pred = torch.cat(preds) if preds else torch.zeros(0, 6)
+    label = torch.cat(labels) if labels else torch.zeros(0, 6)
+    sq = torch.tensor([float(((pred - label) ** 2).sum()), float(pred.shape[0])], dtype=torch.float64)
+    from rgbde.learn.metrics import delta_errors
+
+    t_mm, r_deg = delta_errors(pred.numpy(), label.numpy(), spec.trans_range_m, spec.rot_range_rad)
+    errs = torch.tensor([t_mm.sum(), r_deg.sum()], dtype=torch.float64)
+    if dist_.world > 1:
+        import torch.distributed as dist
+
+        dist.all_reduce(sq)
+        dist.all_reduce(errs)
+    n = max(sq[1].item(), 1.0)
+    return sq[0].item() / (6.0 * n), errs[0].item() / n, errs[1].item() / n
+
+
+def _to(x, device, channels_last):
+    import torch
+
+    x = x.to(device, non_blocking=True)
+    if channels_last and x.dim() == 4:
+        x = x.contiguous(memory_format=torch.channels_last)
+    return x
+
+
+def _split(n: int, val_fraction: float, group: int) -> tuple[np.ndarray, np.ndarray]:
+    """Train/validation indices: the last ``val_fraction`` of the samples, cut at a background group."""
+    n_val = int(round(n * val_fraction / group)) * group
+    if val_fraction > 0 and n_val == 0 and n > group:
+        n_val = group
+    return np.arange(n - n_val), np.arange(n - n_val, n)
+
+
+def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val_data=None,
+          on_the_fly: int | None = None, progress: bool = True, stop_after_epochs: int | None = None,
+          dist_: Dist | None = None) -> RunResult:
+    """Train ``kind`` with ``cfg``; files go to ``out``; continues a run found there.
+
+    Args:
+        data: dataset folder (``rgbde dataset``) or None with ``on_the_fly``.
+        val_data: validation folder; None holds out ``cfg.val_fraction`` of ``data``.
+        on_the_fly: instead of ``data``, generate this many training samples
+            (seed ``cfg.seed``) inside the DataLoader workers, every epoch anew
+            from the same indices (so the same samples each epoch).
+        stop_after_epochs: stop after this many epochs *of this call* (tests,
+            time-boxed runs); the run stays resumable.
+    """
+    import torch
+    from torch.utils.data import DataLoader
+
+    from rgbde.learn import weights as weights_mod
+    from rgbde.learn.shards import open_dataset
+
+    spec = registry.kind_spec(kind)
+    dist_ = dist_ or init_distributed()
+    out = Path(out)
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0"))) if torch.cuda.is_available() \
+        else torch.device("cpu")
+
+    # ---- data
+    data_cfg = run_data_config(kind, cfg)
+    stats = None
+    if on_the_fly:
+        source = OnTheFlySource(kind, data_cfg, cfg.seed, on_the_fly)
+        train_idx = np.arange(int(on_the_fly))
+        val_source = OnTheFlySource(kind, data_cfg, cfg.seed + 1_000_003, max(spec.samples_per_background,
+                                    int(round(on_the_fly * cfg.val_fraction)) or spec.samples_per_background))
+        val_idx = np.arange(len(val_source))
+    else:
+        if data is None:
+            raise InputError("--data", "give a dataset folder or --on-the-fly N")
+        source = open_dataset(data, kind=kind)
+        _check_data_config(source.config, data_cfg, data)
+        stats = source.stats
+        if val_data is not None:
+            val_source = open_dataset(val_data, kind=kind)
+            _check_data_config(val_source.config, data_cfg, val_data)
+            train_idx, val_idx = np.arange(len(source)), np.arange(len(val_source))
+        else:
+            val_source = source
+            train_idx, val_idx = _split(len(source), cfg.val_fraction, spec.samples_per_background)
+    val_idx = val_idx[: cfg.max_val_samples]
+    val_idx = val_idx[dist_.rank::dist_.world]
+    train_set = ArrayDataset(source, train_idx, spec.input_keys)
+    val_set = ArrayDataset(val_source, val_idx, spec.input_keys)
+    # Workers that render (on the fly) must not inherit this process's OpenGL context: spawn them.
+    mp_context = "spawn" if (on_the_fly and cfg.num_workers > 0) else None
+    val_loader = DataLoader(val_set, batch_size=max(1, cfg.batch_size // dist_.world), shuffle=False,
+                            num_workers=cfg.num_workers, multiprocessing_context=mp_context)
+
+    # ---- model, optimiser, schedule
+    torch.manual_seed(cfg.seed * 1000 + 0)  # identical initial weights on every rank
+    model = registry.make_network(kind, data_cfg.input_size)
+    if hasattr(model, "fit_normalisation"):
+        n_fit = min(cfg.normalisation_samples, len(train_set))
+        fit_idx = epoch_order(len(train_set), cfg.seed, 2**31 - 1)[:n_fit]  # its own stream
+        items = [train_set[int(i)] for i in fit_idx]
+        batch = {k: np.stack([it[j].numpy() for it in items]) for j, k in enumerate(spec.input_keys)}
+        if stats is None and kind == "event":  # on the fly: the largest voxel of the subset
+            stats = {"spikes": {"max_abs": float(np.abs(batch["spikes"]).max())}}
+        model.fit_normalisation(batch, stats)
+    model.to(device)
+    if cfg.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=cfg.lr_step_epochs, gamma=cfg.lr_gamma)
+    torch.manual_seed(cfg.seed * 1000 + 1 + dist_.rank)  # dropout draws differ per rank
+
+    # ---- resume
+    run_meta = {"kind": kind, "train_config": dataclasses.asdict(cfg),
+                "data_config": registry.config_to_dict(data_cfg),
+                "data": None if data is None else str(Path(data).resolve()),
+                "val_data": None if val_data is None else str(Path(val_data).resolve()),
+                "on_the_fly": on_the_fly, "world_size": dist_.world}
+    rows: list[dict] = []
+    start_epoch, best = 0, math.inf
+    last = out / "last.pt"
+    if last.exists():
+        state = torch.load(last, map_location="cpu", weights_only=False)
+        for key in ("kind", "train_config", "data_config", "world_size"):
+            old, new = state["run"][key], run_meta[key]
+            if key == "train_config":
+                old, new = ({k: v for k, v in c.items() if k not in RUNTIME_KEYS} for c in (old, new))
+            if old != new:
+                raise InputError(out, f"holds a run with a different {key} ({old!r}); use a new --out folder")
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimiser"])
+        scheduler.load_state_dict(state["scheduler"])
+        start_epoch, best, rows = state["epoch"], state["best_val_loss"], state["rows"]
+        rng_path = _rng_path(out, dist_.rank, start_epoch)
+        if dist_.world > 1 and not rng_path.is_file():
+            raise InputError(rng_path, "missing: this rank's RNG state at the checkpoint's epoch")
+        _set_rng_state(torch.load(rng_path, weights_only=False) if dist_.world > 1 else state["rng"])
+    elif dist_.main:
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_write_path(out / "run.json") as tmp:
+            tmp.write_text(json.dumps(run_meta, indent=2, sort_keys=True), encoding="utf-8")
+
+    net = model
+    if dist_.world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model)
+
+    loss_fn = torch.nn.MSELoss()
+    epochs_run = 0
+    for epoch in range(start_epoch, cfg.epochs):
+        if stop_after_epochs is not None and epochs_run >= stop_after_epochs:
+            break
+        t0 = time.perf_counter()
+        net.train()
+        batches = rank_batches(len(train_set), cfg.seed, epoch, cfg.batch_size, dist_.rank, dist_.world)
+        loader = DataLoader(train_set, batch_sampler=[b.tolist() for b in batches], num_workers=cfg.num_workers,
+                            multiprocessing_context=mp_context)
+        total, count = 0.0, 0
+        bar = None
+        if progress and dist_.main:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(batches), desc=f"{kind} epoch {epoch + 1}/{cfg.epochs}", unit="batch",
+                       mininterval=5.0)
+        for step, batch in enumerate(loader):
+            *inputs, label = batch
+            inputs = [_to(x, device, cfg.channels_last) for x in inputs]
+            label = label.to(device)
+            optimiser.zero_grad(set_to_none=True)
+            loss = loss_fn(net(*inputs), label)
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * label.shape[0]
+            count += label.shape[0]
+            if bar is not None:
+                bar.update(1)
+                if step % cfg.log_every_steps == 0:
+                    bar.set_postfix(loss=f"{total / max(count, 1):.4f}")
+        if bar is not None:
+            bar.close()
+        train_loss = torch.tensor([total, count], dtype=torch.float64)
+        if dist_.world > 1:
+            import torch.distributed as dist
+
+            dist.all_reduce(train_loss)
+        seconds = time.perf_counter() - t0
+        lr = optimiser.param_groups[0]["lr"]
+        scheduler.step()
+        val_loss, t_mm, r_deg = _evaluate(model, val_loader, spec, device, cfg.channels_last, dist_)
+        row = {"epoch": epoch + 1, "lr": lr, "train_loss": train_loss[0].item() / max(train_loss[1].item(), 1),
+               "val_loss": val_loss, "val_trans_err_mm": t_mm, "val_rot_err_deg": r_deg,
+               "epoch_seconds": round(seconds, 2),
+               "train_samples_per_s": round(train_loss[1].item() / max(seconds, 1e-9), 2)}
+        rows.append(row)
+        improved = val_loss < best
+        best = min(best, val_loss)
+        epochs_run += 1
+        if dist_.world > 1:  # per epoch, so a kill before last.pt is written leaves a matching pair
+            _save_torch(_rng_state(), _rng_path(out, dist_.rank, epoch + 1))
+            _rng_path(out, dist_.rank, epoch - 1).unlink(missing_ok=True)
+        if dist_.main:
+            meta = weights_mod.training_metadata(kind, data_cfg, model, source_stats=stats,
+                                                 epoch=epoch + 1, val=row)
+            if improved:
+                _save_torch({"model": model.state_dict(), "epoch": epoch + 1, "val": row, "run": run_meta},
+                            out / "best.pt")
+                weights_mod.save_weights(out / "best.safetensors", model, meta)
+            _save_torch({"model": model.state_dict(), "optimiser": optimiser.state_dict(),
+                         "scheduler": scheduler.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
+                         "rows": rows, "rng": _rng_state(), "run": run_meta}, last)
+            _write_log(out / "log.csv", rows)
+            plot_losses(rows, out / "loss.png", f"{kind} net, {cfg.data_scale} config")
+            print(f"epoch {epoch + 1}: train {row['train_loss']:.5f}  val {val_loss:.5f}  "
+                  f"({t_mm:.1f} mm, {r_deg:.2f} deg)  {row['train_samples_per_s']:.1f} samples/s", flush=True)
+        if dist_.world > 1:
+            import torch.distributed as dist
+
+            dist.barrier()
+    return RunResult(epochs_done=len(rows), best_val_loss=best, rows=rows, out=out)
+
+
+def run_data_config(kind: str, cfg: TrainConfig):
+    """The data configuration a training config asks for (the preset, with ``input_size`` if set)."""
+    extra = {"input_size": cfg.input_size} if cfg.input_size else {}
+    return registry.data_config(kind, cfg.data_scale, **extra)
+
+
+def _check_data_config(found: dict, expected, where) -> None:
+    exp = registry.config_to_dict(expected)
+    exp = json.loads(json.dumps(exp))  # tuples -> lists, as the shard headers store them
+    if found != exp:
+        diff = sorted(k for k in set(found) | set(exp) if found.get(k) != exp.get(k))
+        raise InputError(where, f"dataset was made with a different data config (fields {diff}); "
+                                f"regenerate it or pick the matching --config")
+
+
+def main(argv=None) -> int:
+    """``python -m rgbde.learn.train`` (for torchrun): the ``rgbde train`` arguments."""
+    import argparse
+
+    from rgbde.cli import cmd_train
+
+    parser = argparse.ArgumentParser(prog="python -m rgbde.learn.train")
+    cmd_train.add_arguments(parser)
+    args = parser.parse_args(argv)
+    return cmd_train.run(args)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Held-out check of trained weights on fresh samples (``rgbde validate event|frame``).
+
+``N`` new samples are generated with the given seed and the data configuration
+stored in the weights (so the check sees exactly the training distribution,
+never the training samples: those come from the dataset's own seed). Reported:
+mean translation error [mm] and rotation error [deg] of the predicted deltas,
+beside those of the zero-delta predictor (predicting "no motion"), whose
+errors are the mean magnitudes of the true deltas.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from rgbde.learn import registry
+
+
+def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
+             batch_size: int = 32, progress: bool = True) -> dict:
+    """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
+
+    Returns a dict with ``trans_err_mm``, ``rot_err_deg``, ``zero_trans_err_mm``,
+    ``zero_rot_err_deg`` (means over the samples), medians, ``samples``,
+    ``seed``, ``kind`` and ``weights``.
+    """
+    import torch
+    from tqdm import tqdm
+
+    from rgbde.learn.metrics import delta_errors
+    from rgbde.learn.shards import SampleMaker
+    from rgbde.learn.weights import load_weights, shipped_path
+
+    spec = registry.kind_spec(kind)
+    path = shipped_path(kind) if weights is None else weights
+    model, meta = load_weights(path, kind=kind)
+    cfg = registry.config_from_dict(spec.load("config_class"), meta["data_config"], where=f"{path} data_config")
+    maker = SampleMaker(kind, cfg, seed)
+    preds, labels = [], []
+    pending = []
+
+    def flush():
+        inputs = [torch.from_numpy(np.stack([s[k] for s in pending]).astype(np.float32)) for k in spec.input_keys]
+        with torch.no_grad():
+            preds.append(model(*inputs).numpy())
+        labels.append(np.stack([s["label"] for s in pending]))
+        pending.clear()
+
+    for i in tqdm(range(int(samples)), desc=f"validate {kind}", unit="sample", disable=not progress,
+                  mininterval=2.0):
+        pending.append(maker(i))
+        if len(pending) == batch_size:
+            flush()
+    if pending:
+        flush()
+    pred, label = np.concatenate(preds), np.concatenate(labels)
+    t_mm, r_deg = delta_errors(pred, label, spec.trans_range_m, spec.rot_range_rad)
+    z_mm, z_deg = delta_errors(np.zeros_like(label), label, spec.trans_range_m, spec.rot_range_rad)
+    return {
+        "kind": kind,
+        "weights": str(path),
+        "samples": int(samples),
+        "seed": int(seed),
+        "trans_err_mm": float(t_mm.mean()),
+        "rot_err_deg": float(r_deg.mean()),
+        "zero_trans_err_mm": float(z_mm.mean()),
+        "zero_rot_err_deg": float(z_deg.mean()),
+        "median_trans_err_mm": float(np.median(t_mm)),
+        "median_rot_err_deg": float(np.median(r_deg)),
+        "trans_reduction": float(1.0 - t_mm.mean() / z_mm.mean()),
+        "rot_reduction": float(1.0 - r_deg.mean() / z_deg.mean()),
+    }

@@ -1,0 +1,200 @@
+"""Shippable network weights: safetensors (fp16) with the metadata a tracker needs, and ONNX export.
+
+A weights file holds every parameter and buffer of the network in float16
+(batch-norm statistics and normalisation buffers included) and, as string
+metadata, a JSON document ``rgbde`` with: the kind, the input size and keys,
+the label ranges (``trans_range_m``, ``rot_range_rad``), the input
+normalisation (the event net's ``tensor_max``; the RGB-D net's mean/std), the
+data configuration it was trained on (which fixes the crop box width, bins,
+window), the object's name and width, the event camera model used for
+training, and the epoch and validation errors of the checkpoint.
+
+``load_weights`` rebuilds the network and refuses a file made for another
+input size (or kind) than the caller asks for, with an ``InputError``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from rgbde.errors import InputError
+from rgbde.io.atomic import atomic_write_path
+from rgbde.learn import registry
+
+FORMAT = "rgbde-weights-1"
+#: The shipped weights of the default object (``rgbde/weights/``).
+SHIPPED = {"event": "event.safetensors", "frame": "frame.safetensors"}
+
+
+def shipped_path(kind: str) -> Path:
+    """Path of the shipped weights of ``kind`` (may not exist)."""
+    registry.kind_spec(kind)
+    return Path(__file__).resolve().parent.parent / "weights" / SHIPPED[kind]
+
+
+def _normalisation(model) -> dict:
+    if hasattr(model, "normalisation"):
+        return model.normalisation()
+    out = {}
+    for name, buf in model.named_buffers():
+        if "running_" in name or name.endswith("num_batches_tracked"):
+            continue
+        out[name] = buf.detach().cpu().numpy().tolist()
+    return out
+
+
+def training_metadata(kind: str, data_cfg, model, *, source_stats=None, epoch=None, val=None, ctx=None) -> dict:
+    """The metadata document saved with the weights of a model trained on ``data_cfg``."""
+    from rgbde.assets import default_object
+    from rgbde.rig import default_event_camera, default_rgb_camera
+
+    spec = registry.kind_spec(kind)
+    obj = ctx.object_model if ctx is not None else default_object()
+    ev_cam = ctx.event_camera if ctx is not None else default_event_camera()
+    rgb_cam = ctx.rgb_camera if ctx is not None else default_rgb_camera()
+    cfg = registry.config_to_dict(data_cfg)
+    return {
+        "format": FORMAT,
+        "kind": kind,
+        "input_size": int(data_cfg.input_size),
+        "input_keys": list(spec.input_keys),
+        "trans_range_m": spec.trans_range_m,
+        "rot_range_rad": spec.rot_range_rad,
+        "normalisation": _normalisation(model),
+        "dataset_stats": source_stats,
+        "data_config": cfg,
+        "object": {"name": obj.name, "diameter_m": float(obj.diameter_m),
+                   "crop_width_m": float(cfg.get("box_width_m") or obj.diameter_m)},
+        "event_camera": ev_cam.to_dict(),
+        "rgb_camera": rgb_cam.to_dict(),
+        "epoch": epoch,
+        "validation": val,
+    }
+
+
+def save_weights(path: str | os.PathLike, model, meta: dict) -> Path:
+    """Write ``model``'s state (float16) and ``meta`` to a safetensors file (atomic)."""
+    import torch
+    from safetensors.torch import save_file
+
+    tensors = {}
+    for name, t in model.state_dict().items():
+        t = t.detach().cpu()
+        if t.is_floating_point():
+            t = t.to(torch.float16)
+        tensors[name] = t.contiguous()
+    path = Path(path)
+    with atomic_write_path(path) as tmp:
+        save_file(tensors, str(tmp), metadata={"rgbde": json.dumps(meta, sort_keys=True, default=_json)})
+    return path
+
+
+def _json(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def read_metadata(path: str | os.PathLike) -> dict:
+    """The ``rgbde`` metadata document of a weights file."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "weights file does not exist")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+    except Exception as exc:  # safetensors raises its own error types for a bad header
+        raise InputError(path, f"not a safetensors weights file: {exc}") from None
+    if "rgbde" not in meta:
+        raise InputError(path, "safetensors file lacks rgbde metadata (not made by rgbde)")
+    doc = json.loads(meta["rgbde"])
+    if doc.get("format") != FORMAT:
+        raise InputError(path, f"unsupported weights format {doc.get('format')!r}")
+    return doc
+
+
+def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size: int | None = None):
+    """``(model, meta)``: the network rebuilt from a weights file, in eval mode, float32.
+
+    ``kind``/``input_size``: what the caller will feed; a file for another kind
+    or size is an ``InputError`` (not a silent shape error later).
+    """
+    import torch
+    from safetensors.torch import load_file
+
+    meta = read_metadata(path)
+    if kind is not None and meta["kind"] != kind:
+        raise InputError(path, f"weights are for the {meta['kind']} net, not the {kind} net")
+    if input_size is not None and int(meta["input_size"]) != int(input_size):
+        raise InputError(path, f"weights were trained for {meta['input_size']}x{meta['input_size']} inputs; "
+                               f"got {input_size}x{input_size}")
+    model = registry.make_network(meta["kind"], meta["input_size"])
+    state = load_file(str(path))
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(state))
+    if missing:
+        raise InputError(path, f"weights lack tensors {missing[:5]} for a {meta['kind']} net")
+    for name, t in state.items():
+        if name in expected and tuple(t.shape) != tuple(expected[name].shape):
+            raise InputError(path, f"tensor {name} has shape {tuple(t.shape)}, the {meta['kind']} net at "
+                                   f"{meta['input_size']} px needs {tuple(expected[name].shape)}")
+    model.load_state_dict({k: (v.to(expected[k].dtype) if k in expected else v) for k, v in state.items()},
+                          strict=True)
+    model.float().eval()
+    return model, meta
+
+
+def example_inputs(meta: dict, batch: int = 2, seed: int = 0):
+    """Random inputs of the right shapes for the network of ``meta`` (float32 tensors)."""
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    model = registry.make_network(meta["kind"], meta["input_size"])
+    shapes = getattr(model, "input_shapes", None)
+    if shapes is None:
+        channels = {"spikes": meta["data_config"].get("bins", 9), "a": 4, "b": 4}
+        shapes = {k: (channels.get(k, 4), meta["input_size"], meta["input_size"]) for k in meta["input_keys"]}
+    scale = float(meta["normalisation"].get("tensor_max", 1.0)) if isinstance(meta["normalisation"], dict) else 1.0
+    return tuple(torch.randn(batch, *shapes[k], generator=g) * scale for k in meta["input_keys"])
+
+
+def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, *, check: bool = True, atol: float = 1e-3) -> dict:
+    """Export a weights file to ONNX (dynamic batch) and compare with PyTorch on random inputs.
+
+    Returns ``{"path", "max_abs_diff"}``; a difference above ``atol`` is an ``InputError``.
+    """
+    import torch
+
+    model, meta = load_weights(weights)
+    inputs = example_inputs(meta)
+    names = list(meta["input_keys"])
+    out = Path(out)
+    import warnings
+
+    with atomic_write_path(out) as tmp, warnings.catch_warnings():
+        # The TorchScript exporter needs no onnxscript; torch marks it deprecated.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(model, inputs, str(tmp), input_names=names, output_names=["delta"],
+                          dynamic_axes={**{n: {0: "batch"} for n in names}, "delta": {0: "batch"}},
+                          opset_version=17, dynamo=False)
+    result = {"path": str(out), "max_abs_diff": None}
+    if check:
+        import onnxruntime as ort
+
+        sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+        with torch.no_grad():
+            ref = model(*inputs).numpy()
+        got = sess.run(None, {n: x.numpy() for n, x in zip(names, inputs)})[0]
+        diff = float(np.max(np.abs(got - ref)))
+        result["max_abs_diff"] = diff
+        if not diff <= atol:
+            raise InputError(out, f"ONNX output differs from PyTorch by {diff:.2e} (> {atol})")
+    return result

@@ -1,0 +1,121 @@
+"""Shard files: deterministic bytes, independence of the split, resume after a kill, bad shards."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rgbde.errors import InputError
+from rgbde.learn import event_samples as es
+from rgbde.learn import shards
+
+CFG = es.EventDataConfig(input_size=48, max_renders=8)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _write(folder, n=6, num_shards=2, seed=5, which=None):
+    return shards.write_dataset(folder, "event", CFG, n=n, seed=seed, num_shards=num_shards, shards=which,
+                                progress=False)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ref")
+    _write(folder)
+    return folder
+
+
+def test_same_seed_same_bytes(reference, tmp_path):
+    _write(tmp_path, which=[1])
+    _write(tmp_path, which=[0])
+    for name in ("event-00000-of-00002.shard", "event-00001-of-00002.shard"):
+        assert (tmp_path / name).read_bytes() == (reference / name).read_bytes()
+
+
+def test_samples_do_not_depend_on_the_split(reference, tmp_path):
+    _write(tmp_path, num_shards=3)
+    a, b = shards.open_dataset(reference, check_hash=True), shards.open_dataset(tmp_path, check_hash=True)
+    assert len(a) == len(b) == 6
+    for i in range(6):
+        np.testing.assert_array_equal(a.get(i)["spikes"], b.get(i)["spikes"])
+        np.testing.assert_array_equal(a.get(i)["label"], b.get(i)["label"])
+    s = a.get(0)["spikes"]
+    assert s.dtype == np.float16 and s.shape == (9, 48, 48)
+    assert a.stats["spikes"]["max_abs"] >= float(np.abs(s.astype(np.float32)).max())
+
+
+def test_existing_valid_shards_are_skipped_and_bad_ones_redone(reference, tmp_path):
+    _write(tmp_path, which=[0])
+    good = tmp_path / "event-00000-of-00002.shard"
+    stamp = good.stat().st_mtime_ns
+    bad = tmp_path / "event-00001-of-00002.shard"
+    bad.write_bytes((reference / bad.name).read_bytes()[:-100])  # a truncated leftover
+    _write(tmp_path)
+    assert good.stat().st_mtime_ns == stamp
+    assert bad.read_bytes() == (reference / bad.name).read_bytes()
+
+
+def test_a_killed_job_resumes_to_the_same_files(reference, tmp_path):
+    code = ("import sys; from rgbde.cli import cmd_dataset; from rgbde.learn import event_samples as es, registry; "
+            "registry.DATA_PRESETS['event']['tiny'] = {'input_size': 48, 'max_renders': 8}; "
+            "import argparse; p = argparse.ArgumentParser(); s = p.add_subparsers(); cmd_dataset.register(s); "
+            "a = p.parse_args(sys.argv[1:]); sys.exit(a.func(a))")
+    args = [sys.executable, "-c", code, "dataset", "event", "--n", "6", "--seed", "5", "--shard", "all/2",
+            "--config", "tiny", "--out", str(tmp_path), "--no-progress"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = tmp_path / "event-00000-of-00002.shard"
+    deadline = time.time() + 120
+    while not first.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)  # mid-way through shard 1 (or just after)
+    proc.wait()
+    assert first.exists()
+    subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["event-00000-of-00002.shard", "event-00001-of-00002.shard"]  # no temporaries left
+    for name in names:
+        assert (tmp_path / name).read_bytes() == (reference / name).read_bytes()
+
+
+def test_corrupt_shard_is_a_clear_error(reference, tmp_path):
+    data = bytearray((reference / "event-00000-of-00002.shard").read_bytes())
+    data[-10] ^= 0xFF
+    path = tmp_path / "event-00000-of-00002.shard"
+    path.write_bytes(bytes(data))
+    with pytest.raises(InputError, match="checksum"):
+        shards.validate_shard(path)
+    path.write_bytes(b"hello world, not a shard at all")
+    with pytest.raises(InputError, match="magic"):
+        shards.validate_shard(path)
+    path.write_bytes(bytes(data[:200]))
+    with pytest.raises(InputError):
+        shards.open_dataset(tmp_path)
+
+
+def test_mismatched_and_missing_shards_are_clear_errors(reference, tmp_path):
+    (tmp_path / "event-00000-of-00002.shard").write_bytes((reference / "event-00000-of-00002.shard").read_bytes())
+    with pytest.raises(InputError, match="missing shards"):
+        shards.open_dataset(tmp_path)
+    assert len(shards.open_dataset(tmp_path, allow_partial=True)) == 3
+    _write(tmp_path, seed=6, which=[1])  # another dataset's shard in the same folder
+    with pytest.raises(InputError, match="seed"):
+        shards.open_dataset(tmp_path)
+    with pytest.raises(InputError, match="kind"):
+        shards.open_dataset(reference, kind="frame")
+    with pytest.raises(InputError, match="expected"):
+        shards.validate_shard(reference / "event-00000-of-00002.shard", expect={"seed": 99})
+
+
+def test_shard_ranges_cover_everything():
+    for n, m in ((10, 3), (7, 7), (100, 8)):
+        ranges = [shards.shard_range(n, k, m) for k in range(m)]
+        assert ranges[0][0] == 0 and ranges[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+    with pytest.raises(InputError):
+        shards.shard_range(10, 3, 3)

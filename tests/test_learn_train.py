@@ -1,0 +1,181 @@
+"""Training: exact resume, overfitting a small set, DDP with gloo, config errors."""
+
+import json
+import os
+import socket
+
+import numpy as np
+import pytest
+import torch
+
+from rgbde.errors import InputError
+from rgbde.learn import registry, shards
+from rgbde.learn.train import TrainConfig, epoch_order, rank_batches, train, train_config
+
+SIZE = 48
+
+
+def synthetic_dataset(folder, n=48, seed=0, num_shards=2):
+    """A dataset of random spike tensors whose label is a fixed linear function of them (no rendering)."""
+    cfg = registry.data_config("event", "cpu", input_size=SIZE)
+    rng = np.random.default_rng(seed)
+    spikes = rng.normal(0, 2, (n, 9, SIZE, SIZE)).astype(np.float16)
+    W = np.random.default_rng(99).normal(size=(6, 9))
+    label = np.tanh(spikes.astype(np.float32).mean(axis=(2, 3)) @ W.T).astype(np.float32)
+    for k in range(num_shards):
+        a, b = shards.shard_range(n, k, num_shards)
+        header = shards.dataset_header("event", cfg, n=n, seed=seed, shard=k, num_shards=num_shards)
+        arrays = {"spikes": spikes[a:b], "label": label[a:b]}
+        header["stats"] = shards._stats(arrays)
+        (folder / shards.shard_name("event", k, num_shards)).write_bytes(shards.encode_shard(header, arrays))
+    return folder
+
+
+def tiny_config(**kw):
+    values = dict(data_scale="cpu", input_size=SIZE, epochs=2, batch_size=8, lr_step_epochs=1, threads=1,
+                  normalisation_samples=16)
+    values.update(kw)
+    return TrainConfig(**values)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return synthetic_dataset(tmp_path_factory.mktemp("data"))
+
+
+def _state(path):
+    return torch.load(path / "last.pt", weights_only=False)
+
+
+def test_two_epochs_equal_one_plus_resume_plus_one(data, tmp_path):
+    cfg = tiny_config()
+    straight = train("event", cfg, out=tmp_path / "a", data=data, progress=False)
+    first = train("event", cfg, out=tmp_path / "b", data=data, progress=False, stop_after_epochs=1)
+    assert first.epochs_done == 1
+    second = train("event", cfg, out=tmp_path / "b", data=data, progress=False)
+    assert second.epochs_done == 2
+    sa, sb = _state(tmp_path / "a"), _state(tmp_path / "b")
+    for k, v in sa["model"].items():
+        torch.testing.assert_close(sb["model"][k], v, atol=1e-6, rtol=0)
+    for ra, rb in zip(straight.rows, second.rows):
+        assert abs(ra["train_loss"] - rb["train_loss"]) < 1e-6 and abs(ra["val_loss"] - rb["val_loss"]) < 1e-6
+    assert sb["optimiser"]["param_groups"][0]["lr"] == pytest.approx(1e-3 * 0.3 ** 2)
+    for name in ("log.csv", "loss.png", "best.pt", "best.safetensors", "run.json"):
+        assert (tmp_path / "b" / name).is_file()
+    assert len((tmp_path / "b" / "log.csv").read_text().strip().splitlines()) == 3
+    # A finished run called again does nothing more.
+    assert train("event", cfg, out=tmp_path / "b", data=data, progress=False).epochs_done == 2
+    # A run of 1 epoch extended to 2 equals 2 straight.
+    train("event", tiny_config(epochs=1), out=tmp_path / "c", data=data, progress=False)
+    train("event", cfg, out=tmp_path / "c", data=data, progress=False)
+    for k, v in sa["model"].items():
+        torch.testing.assert_close(_state(tmp_path / "c")["model"][k], v, atol=1e-6, rtol=0)
+
+
+def test_resume_refuses_another_config(data, tmp_path):
+    train("event", tiny_config(epochs=1), out=tmp_path, data=data, progress=False)
+    with pytest.raises(InputError, match="different"):
+        train("event", tiny_config(epochs=1, batch_size=4), out=tmp_path, data=data, progress=False)
+    # speed-only keys may change
+    assert train("event", tiny_config(epochs=1, threads=2), out=tmp_path, data=data, progress=False).epochs_done == 1
+
+
+def test_event_net_overfits_a_small_fixed_set():
+    from rgbde.learn import event_samples as es
+    from rgbde.learn.context import default_context
+    from rgbde.learn.event_net import EventNet
+
+    cfg = es.EventDataConfig(input_size=SIZE, max_renders=12)
+    ctx = default_context()
+    samples = [es.generate_event_sample(np.random.default_rng(i), cfg, ctx) for i in range(12)]
+    x = torch.from_numpy(np.stack([s["spikes"] for s in samples]).astype(np.float32))
+    y = torch.from_numpy(np.stack([s["label"] for s in samples]))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # oversubscribed intra-op threads are many times slower on a shared machine
+    torch.manual_seed(0)
+    net = EventNet(SIZE, dropout=0.0)
+    net.fit_normalisation({"spikes": x.numpy()})
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(100):
+        opt.zero_grad()
+        loss = torch.nn.functional.mse_loss(net(x), y)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    torch.set_num_threads(threads)
+    assert losses[-1] < 0.1 * losses[0]
+
+
+def _ddp_worker(rank, world, port, data, out, result):
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
+                      LOCAL_RANK=str(rank))
+    import torch.distributed as dist
+
+    torch.set_num_threads(1)
+    res = train("event", tiny_config(epochs=1), out=out, data=data, progress=False)
+    state = torch.load(out / "last.pt", weights_only=False) if rank == 0 else None
+    dist.barrier()
+    with open(result / f"rank{rank}.json", "w") as f:
+        json.dump({"epochs": res.epochs_done, "loss": res.rows[-1]["train_loss"],
+                   "checksum": None if state is None else float(sum(v.double().sum() for v in state["model"].values()
+                                                                     if v.is_floating_point()))}, f)
+    dist.destroy_process_group()
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ddp_gloo_two_processes(data, tmp_path):
+    import torch.multiprocessing as mp
+
+    out, result = tmp_path / "run", tmp_path / "result"
+    result.mkdir()
+    mp.spawn(_ddp_worker, args=(2, _free_port(), data, out, result), nprocs=2, join=True)
+    r0 = json.loads((result / "rank0.json").read_text())
+    r1 = json.loads((result / "rank1.json").read_text())
+    assert r0["epochs"] == r1["epochs"] == 1
+    assert r0["loss"] == pytest.approx(r1["loss"])  # all-reduced
+    assert np.isfinite(r0["checksum"])
+    assert (out / "rng-rank0-epoch1.pt").is_file() and (out / "rng-rank1-epoch1.pt").is_file()
+    assert (out / "best.safetensors").is_file()
+
+
+def test_batches_split_over_ranks():
+    b0 = rank_batches(40, 3, 0, 8, 0, 2)
+    b1 = rank_batches(40, 3, 0, 8, 1, 2)
+    seen = np.concatenate([np.concatenate([a, b]) for a, b in zip(b0, b1)])
+    np.testing.assert_array_equal(np.sort(seen), np.arange(40))
+    assert not np.array_equal(epoch_order(40, 3, 0), epoch_order(40, 3, 1))
+    np.testing.assert_array_equal(epoch_order(40, 3, 1), epoch_order(40, 3, 1))
+
+
+def test_config_errors(tmp_path, data):
+    assert train_config("paper") == TrainConfig()
+    c = train_config("cpu")
+    assert c.data_scale == "cpu" and c.batch_size == 64
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps({"base": "cpu", "epochs": 3}))
+    assert train_config(p).epochs == 3
+    p.write_text(json.dumps({"base": "cpu", "epoch": 3}))
+    with pytest.raises(InputError, match="unknown keys.*epoch"):
+        train_config(p)
+    p.write_text("{not json")
+    with pytest.raises(InputError, match="JSON"):
+        train_config(p)
+    with pytest.raises(InputError, match="no such config"):
+        train_config(tmp_path / "missing.json")
+    with pytest.raises(InputError, match="unknown keys"):
+        train_config("cpu", learning_rate=1.0)
+    # A dataset made for another input size.
+    with pytest.raises(InputError, match="different data config"):
+        train("event", tiny_config(input_size=64), out=tmp_path / "r", data=data, progress=False)
+
+
+def test_on_the_fly_training_runs(tmp_path):
+    cfg = tiny_config(epochs=1, batch_size=4, val_fraction=0.5)
+    res = train("event", cfg, out=tmp_path, on_the_fly=8, progress=False)
+    assert res.epochs_done == 1 and np.isfinite(res.rows[0]["val_loss"])

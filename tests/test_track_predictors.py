@@ -1,0 +1,58 @@
+"""Network predictors: preprocessing equals the training path; weights of the wrong kind are refused."""
+
+import numpy as np
+import pytest
+
+from rgbde.errors import InputError
+from rgbde.events import cropped_spike_tensor, make_events
+from rgbde.geometry import box_crop, compose, make_pose
+from rgbde.learn import registry
+from rgbde.learn.weights import save_weights, training_metadata
+from rgbde.rig import default_rig
+from rgbde.track.predictors import load_event_predictor, load_frame_predictor
+
+RIG = default_rig()
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    d = tmp_path_factory.mktemp("w")
+    out = {}
+    for kind, size in (("event", 64), ("frame", 64)):
+        cfg = registry.data_config(kind, "cpu", input_size=size)
+        net = registry.make_network(kind, size)
+        out[kind] = save_weights(d / f"{kind}.safetensors", net, training_metadata(kind, cfg, net))
+    return out
+
+
+def test_event_input_is_the_cropped_spike_tensor_of_the_33ms_before_the_frame(weights):
+    pred = load_event_predictor(weights["event"], RIG.event_camera)
+    rng = np.random.default_rng(0)
+    n = 5000
+    t = np.sort(rng.integers(0, 100_000, n))
+    ev = make_events(rng.integers(0, 346, n), rng.integers(0, 260, n), t, rng.choice([-1, 1], n))
+    T_ev = compose(RIG.T_event_rgb, make_pose(np.eye(3), [0.01, 0.0, 0.6]))
+    x = pred.network_input(ev, 0, 90_000, T_ev)
+    win = box_crop(RIG.event_camera, T_ev, pred.width_m)
+    inside = ev[(ev["t"] >= 90_000 - 33_333) & (ev["t"] < 90_000)]
+    ref = cropped_spike_tensor(inside, 346, 260, win, t0_us=90_000 - 33_333, window_us=33_333, bins=9,
+                               out_size=pred.size)
+    np.testing.assert_allclose(x, ref, atol=1e-5)
+    t_d, r_d = pred.predict(ev, 0, 90_000, T_ev)
+    assert np.all(np.abs(t_d) <= pred.trans_range + 1e-9) and np.all(np.abs(r_d) <= pred.rot_range + 1e-9)
+
+
+def test_frame_predictor_runs_on_a_frame(weights):
+    cam = RIG.rgb_camera.scaled(0.25)
+    pred = load_frame_predictor(weights["frame"], cam)
+    rgb = np.full((cam.height, cam.width, 3), 90, np.uint8)
+    depth = np.full((cam.height, cam.width), 1.0, np.float32)
+    t_d, r_d = pred.predict(rgb, depth, make_pose(np.eye(3), [0, 0, 0.6]))
+    assert t_d.shape == (3,) and np.all(np.isfinite(r_d))
+
+
+def test_weights_of_the_wrong_kind_are_refused(weights):
+    with pytest.raises(InputError, match="frame net, not the event net"):
+        load_event_predictor(weights["frame"], RIG.event_camera)
+    with pytest.raises(InputError, match="does not exist"):
+        load_frame_predictor(weights["frame"].with_name("missing.safetensors"), RIG.rgb_camera)
