@@ -87,7 +87,7 @@ KINDS: dict[str, KindSpec] = {
 #: (docs/training.md says why).
 DATA_PRESETS: dict[str, dict[str, dict]] = {
     "event": {"paper": {"input_size": 150}, "cpu": {"input_size": 100}},
-    "frame": {"paper": {"input_size": 184}, "cpu": {"input_size": 128}},
+    "frame": {"paper": {"input_size": 184}, "cpu": {"input_size": 96}},
 }
 
 
