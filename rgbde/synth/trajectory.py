@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from rgbde.geometry import make_pose, matrix_from_rotvec
+from rgbde.geometry.conventions import s_from_us
 
 
 @dataclass(frozen=True)
@@ -133,7 +134,7 @@ def load_trajectory(path) -> InterpolatedTrajectory:
     if np.any(np.diff(t_us) <= 0):
         raise InputError(path, "'t_us' must be strictly increasing")
     validate_pose(T, f"{path}: T_rgb_obj")
-    return InterpolatedTrajectory(t_us.astype(np.float64) / 1e6, T)
+    return InterpolatedTrajectory(s_from_us(t_us), T)
 
 
 @dataclass(frozen=True)

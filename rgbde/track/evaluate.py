@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from rgbde.errors import InputError
 from rgbde.geometry import delta_between
+from rgbde.geometry.conventions import US_PER_S, mm_from_m
 from rgbde.track.base import Observation
 from rgbde.track.protocol import Protocol, TrackingRun, event_windows, kept_frames, run_protocol
 
@@ -41,7 +42,7 @@ def source_fps(seq) -> float:
     t = np.asarray(seq.frame_t_us, dtype=np.float64)
     if len(t) < 2:
         raise InputError("sequence", "needs at least two frames to track")
-    return float(np.round(1e6 / np.median(np.diff(t)), 3))
+    return float(np.round(US_PER_S / np.median(np.diff(t)), 3))
 
 
 def make_step(tracker, seq, windows: np.ndarray, kept: np.ndarray, *, before_step=None):
@@ -89,7 +90,7 @@ def evaluate_sequences(sequences: dict, factories: dict[str, TrackerFactory], fp
     for name, seq in sequences.items():
         res = SequenceResult(name, seq.num_frames)
         t_d, r_d = delta_between(seq.T_rgb_obj[:-1], seq.T_rgb_obj[1:])
-        res.speed_mm_per_frame = np.concatenate([[0.0], np.linalg.norm(t_d, axis=1) * 1e3])
+        res.speed_mm_per_frame = np.concatenate([[0.0], mm_from_m(np.linalg.norm(t_d, axis=1))])
         res.speed_deg_per_frame = np.concatenate([[0.0], np.rad2deg(np.linalg.norm(r_d, axis=1))])
         for tname, factory in factories.items():
             res.runs[tname] = {}
@@ -128,7 +129,7 @@ def summarise(results: list[SequenceResult]) -> dict:
             te = np.concatenate([run.trans_err_m[1:] for run in runs])
             re = np.concatenate([run.rot_err_deg[1:] for run in runs])
             ms = np.concatenate([run.step_ms[1:] for run in runs])
-            out["mean_trans_err_mm"][t][str(fps)] = float(te.mean() * 1e3) if te.size else None
+            out["mean_trans_err_mm"][t][str(fps)] = float(mm_from_m(te.mean())) if te.size else None
             out["mean_rot_err_deg"][t][str(fps)] = float(re.mean()) if re.size else None
             out["median_step_ms"][t][str(fps)] = float(np.median(ms)) if ms.size else None
     for r in results:

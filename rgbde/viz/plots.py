@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.geometry.conventions import mm_from_m
+
 
 def _pyplot():
     import matplotlib
@@ -29,7 +31,7 @@ def error_vs_speed_plot(results, path: str | os.PathLike, *, bin_mm: float = 5.0
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=110)
     for t in trackers:
         speed = np.concatenate([r.speed_mm_per_frame[r.per_frame[t].kept[1:]] for r in results])
-        te = np.concatenate([r.per_frame[t].trans_err_m[1:] for r in results]) * 1e3
+        te = mm_from_m(np.concatenate([r.per_frame[t].trans_err_m[1:] for r in results]))
         re = np.concatenate([r.per_frame[t].rot_err_deg[1:] for r in results])
         if speed.size == 0:
             continue
