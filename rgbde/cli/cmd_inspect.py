@@ -32,11 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     info = inspect_recording(args.path)
     if info is not None:  # a raw recording, not a sequence
-        if args.json:
-            print(json.dumps(info, indent=2, default=_jsonable))
-        else:
-            print(f"{args.path}")
-            _print_table(info)
+        _emit(args.path, info, as_json=args.json)
         return 0
     with load_sequence(args.path) as seq:
         stats = sequence_stats(seq)
@@ -44,12 +40,17 @@ def run(args: argparse.Namespace) -> int:
             from rgbde.viz.panel import frame_panel
 
             frame_panel(seq, args.frame, args.png)
-    if args.json:
-        print(json.dumps(stats, indent=2, default=_jsonable))
-    else:
-        print(f"{args.path}")
-        _print_table(stats)
+    _emit(args.path, stats, as_json=args.json)
     return 0
+
+
+def _emit(path, summary: dict, *, as_json: bool) -> None:
+    """Print a summary as one JSON object or as an indented table."""
+    if as_json:
+        print(json.dumps(summary, indent=2, default=_jsonable))
+    else:
+        print(f"{path}")
+        _print_table(summary)
 
 
 def _jsonable(x):

@@ -306,7 +306,41 @@ def load_h5_sequence(path: str | os.PathLike, *, lazy: bool = True, check_events
 # --------------------------------------------------------------------------- writing
 
 
-class H5SequenceWriter:
+
+class AtomicH5Writer:
+    """Lifecycle shared by writers that build an HDF5 file in a temporary sibling.
+
+    Subclasses set ``self._file`` (open ``h5py.File`` on ``self._tmp``),
+    ``self._done = False`` and implement ``close()``, which renames the file
+    into place. Leaving a ``with`` block by an exception, or dropping the
+    writer without ``close()``, discards the temporary: ``path`` is left as it was.
+    """
+
+    def abort(self) -> None:
+        """Discard everything written; ``path`` is left as it was."""
+        if self._done:
+            return
+        self._done = True
+        if self._file.id.valid:
+            self._file.close()
+        remove_path(self._tmp)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()
+        elif not self._done:
+            self.close()
+
+    def __del__(self):
+        # A writer dropped without close() must not leave its temporary behind.
+        if getattr(self, "_done", True) is False:
+            self.abort()
+
+
+class H5SequenceWriter(AtomicH5Writer):
     """Write an rgbde ``.h5`` sequence frame by frame and packet by packet.
 
     Everything goes to a temporary sibling file ``.<name>.tmp-<pid>``; ``close()``
@@ -529,29 +563,6 @@ class H5SequenceWriter:
         ds = self._file["events"].create_dataset("ms_to_idx", data=idx, **self._opts((min(idx.size, 1 << 16),)))
         ds.attrs["t_offset_us"] = offset
         self._file["events"].attrs["t_offset_us"] = offset
-
-    def abort(self) -> None:
-        """Discard everything written; ``path`` is left as it was."""
-        if self._done:
-            return
-        self._done = True
-        if self._file.id.valid:
-            self._file.close()
-        remove_path(self._tmp)
-
-    def __enter__(self) -> "H5SequenceWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:
-            self.abort()
-        elif not self._done:
-            self.close()
-
-    def __del__(self):
-        # A writer dropped without close() must not leave its temporary behind.
-        if getattr(self, "_done", True) is False:
-            self.abort()
 
 
 def _append(ds: h5py.Dataset, rows: np.ndarray) -> None:

@@ -37,7 +37,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE, validate_events
 from rgbde.io.atomic import check_can_write_file, commit_file, remove_path, temp_sibling
-from rgbde.io.h5_layout import ms_to_idx_entries
+from rgbde.io.h5_layout import AtomicH5Writer, ms_to_idx_entries
 from rgbde.io.sequence import EVENT_CHUNK, EventSource
 from rgbde.recordings.event_stream import PacketChecker
 
@@ -223,7 +223,7 @@ class H5Events:
         return dict(self.__dict__)
 
 
-class H5EventWriter:
+class H5EventWriter(AtomicH5Writer):
     """Stream events into a DSEC-style HDF5 file, atomically.
 
     Packets go to a temporary sibling ``.<name>.tmp-<pid>``; ``close()`` writes
@@ -313,27 +313,6 @@ class H5EventWriter:
             raise
         self._done = True
         return self.path
-
-    def abort(self) -> None:
-        if self._done:
-            return
-        self._done = True
-        if self._file.id.valid:
-            self._file.close()
-        remove_path(self._tmp)
-
-    def __enter__(self) -> "H5EventWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:
-            self.abort()
-        elif not self._done:
-            self.close()
-
-    def __del__(self):
-        if getattr(self, "_done", True) is False:
-            self.abort()
 
 
 def iter_packets(events, chunk: int = EVENT_CHUNK) -> Iterable[np.ndarray]:

@@ -123,8 +123,13 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         return renderer.render(obj.mesh, T_event_obj, ev_cam, ambient_ratio=config.ambient_ratio,
                                background=background)
 
+    last = {}  # the latest render: the simulator's last sample is the APS frame's time
+
     def intensity(t_us: int) -> np.ndarray:
-        return luminance(render_event_view(int(t_us)).rgb)
+        t_us = int(t_us)
+        if last.get("t") != t_us:
+            last["t"], last["img"] = t_us, luminance(render_event_view(t_us).rgb)
+        return last["img"]
 
     def event_poses(t_us: np.ndarray) -> np.ndarray:
         return compose(rig.T_event_rgb, trajectory.poses(np.asarray(t_us) / US_PER_S))
@@ -170,7 +175,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
                                                 noise_params)
                 writer.add_events(events)
             writer.add_frame(rgb, depth, t, T_rgb_obj)
-            writer.add_aps(np.clip(luminance(render_event_view(t).rgb) * 255 + 0.5, 0, 255).astype(np.uint8), t)
+            writer.add_aps(np.clip(intensity(t) * 255 + 0.5, 0, 255).astype(np.uint8), t)
     return Path(path)
 
 

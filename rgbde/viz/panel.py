@@ -19,12 +19,9 @@ def frame_panel(seq, index: int, path: str | os.PathLike, *, window_us: int = WI
     Top: events of ``[t_i - window_us, t_i)`` as a polarity image and as a
     last-timestamp image; bottom: the RGB frame and its colour-mapped depth.
     """
-    import matplotlib
+    from rgbde.viz.plots import agg_pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from rgbde.io.atomic import atomic_write_path
+    plt = agg_pyplot()
 
     n = seq.num_frames
     if not -n <= index < n:
@@ -48,9 +45,4 @@ def frame_panel(seq, index: int, path: str | os.PathLike, *, window_us: int = WI
         ax.imshow(img)
         ax.set_title(title, fontsize=9)
         ax.axis("off")
-    fig.tight_layout()
-    path = Path(path)
-    with atomic_write_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

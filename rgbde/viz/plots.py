@@ -10,7 +10,7 @@ import numpy as np
 from rgbde.geometry.conventions import mm_from_m
 
 
-def _pyplot():
+def agg_pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,14 +19,26 @@ def _pyplot():
     return plt
 
 
+def save_figure(fig, path: str | os.PathLike) -> Path:
+    """Lay out ``fig``, write it to PNG atomically, close it; returns the path."""
+    import matplotlib.pyplot as plt
+
+    from rgbde.io.atomic import atomic_write_path
+
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_write_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
 def error_vs_speed_plot(results, path: str | os.PathLike, *, bin_mm: float = 5.0) -> Path:
     """Median translation and rotation error per speed bin, one line per tracker (reset every frame).
 
     ``results``: list of ``SequenceResult`` with ``per_frame`` runs.
     """
-    from rgbde.io.atomic import atomic_write_path
-
-    plt = _pyplot()
+    plt = agg_pyplot()
     trackers = list(results[0].per_frame) if results else []
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=110)
     for t in trackers:
@@ -53,19 +65,12 @@ def error_vs_speed_plot(results, path: str | os.PathLike, *, bin_mm: float = 5.0
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.tight_layout()
-    path = Path(path)
-    with atomic_write_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def failures_plot(summary: dict, path: str | os.PathLike) -> Path:
     """Grouped bars: failures per tracker at each frame rate (the paper's Table 1 as a picture)."""
-    from rgbde.io.atomic import atomic_write_path
-
-    plt = _pyplot()
+    plt = agg_pyplot()
     fps_list = list(summary["frames"])
     trackers = list(summary["failures"])
     x = np.arange(len(fps_list))
@@ -79,9 +84,4 @@ def failures_plot(summary: dict, path: str | os.PathLike) -> Path:
     ax.set_title(f"failures over {summary['frames'][fps_list[0]]} frames at {fps_list[0]} fps")
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    with atomic_write_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
