@@ -179,3 +179,29 @@ def test_on_the_fly_training_runs(tmp_path):
     cfg = tiny_config(epochs=1, batch_size=4, val_fraction=0.5)
     res = train("event", cfg, out=tmp_path, on_the_fly=8, progress=False)
     assert res.epochs_done == 1 and np.isfinite(res.rows[0]["val_loss"])
+
+
+def test_warm_start_from_weights_keeps_their_normalisation(data, tmp_path, capsys):
+    """``init_weights`` fine-tunes a weights file: training starts from its tensors and keeps its tensor_max."""
+    from rgbde.learn.weights import load_weights
+
+    base = train("event", tiny_config(epochs=1), out=tmp_path / "base", data=data, progress=False)
+    assert base.epochs_done == 1
+    weights = tmp_path / "base" / "best.safetensors"
+    start, _ = load_weights(weights)
+    # lr ~ 0: one epoch of fine-tuning leaves the weights where they started (batch-norm stats aside).
+    tuned = train("event", tiny_config(epochs=1, lr=1e-12, init_weights=str(weights)), out=tmp_path / "ft",
+                  data=data, progress=False)
+    assert tuned.epochs_done == 1
+    end = _state(tmp_path / "ft")["model"]
+    for k, v in start.state_dict().items():
+        if "running" in k or "num_batches" in k:
+            continue
+        torch.testing.assert_close(end[k].float(), v.float(), atol=1e-6, rtol=0)
+    assert float(end["tensor_max"]) == pytest.approx(float(start.tensor_max))
+    from rgbde.cli.main import main
+
+    assert main(["train", "event", "--data", str(data), "--out", str(tmp_path / "bad"),
+                 "--init", str(tmp_path / "missing.safetensors")]) == 2
+    err = capsys.readouterr().err
+    assert "missing.safetensors" in err and "no such weights file" in err

@@ -16,27 +16,15 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from rgbde.bench.timing import median_ms
 from rgbde.events.array import make_events
 from rgbde.events.noise import NoiseParams, noise_events
 from rgbde.events.simulator import EventSimulator, simulate_to_tensor
 from rgbde.events.spike_tensor import spike_tensor
 
 WIDTH, HEIGHT, BINS, WINDOW_US = 346, 260, 9, 33_333
-
-
-def _median_ms(fn, repeats: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times) * 1e3)
 
 
 def random_events(n: int, rng: np.random.Generator, width: int = WIDTH, height: int = HEIGHT,
@@ -77,7 +65,7 @@ def _tonic(ev: np.ndarray, repeats: int) -> tuple[float | None, int | None]:
         tev[name] = ev[name]
     tev["p"] = ev["p"] > 0
     to_frame = tonic.transforms.ToFrame(sensor_size=(WIDTH, HEIGHT, 2), n_time_bins=BINS)
-    ms = _median_ms(lambda: to_frame(tev), repeats)
+    ms = median_ms(lambda: to_frame(tev), repeats)
     return ms, int(ev.size - to_frame(tev).sum())
 
 
@@ -96,7 +84,7 @@ def _simulator_fps(frames: np.ndarray, fused: bool, repeats: int) -> tuple[float
             else:
                 n_events[0] += len(sim.step(frames[k], 1000 * k))
 
-    ms = _median_ms(run, repeats)
+    ms = median_ms(run, repeats)
     steps = len(frames) - 1
     return steps / (ms * 1e-3), n_events[0] / steps
 
@@ -114,7 +102,7 @@ def _sample_150_ms(rng: np.random.Generator, repeats: int) -> float:
                      window_us=WINDOW_US + 1, bins=BINS, out=tensor)
         tensor /= np.float32(5.0)
 
-    return _median_ms(sample, repeats * 4, warmup=3)
+    return median_ms(sample, repeats * 4, warmup=3)
 
 
 def bench_events(repeats: int = 7, *, seed: int = 0) -> dict:
@@ -126,10 +114,10 @@ def bench_events(repeats: int = 7, *, seed: int = 0) -> dict:
     fused_fps, _ = _simulator_fps(frames, True, repeats)
     events_fps, per_frame = _simulator_fps(frames, False, repeats)
     return {
-        "est_1m_ms": _median_ms(lambda: spike_tensor(ev, WIDTH, HEIGHT, t0_us=0), repeats),
+        "est_1m_ms": median_ms(lambda: spike_tensor(ev, WIDTH, HEIGHT, t0_us=0), repeats),
         "tonic_est_1m_ms": tonic_ms,
         "tonic_dropped_events": tonic_dropped,
-        "numpy_bincount_est_1m_ms": _median_ms(lambda: _bincount_tensor(ev), repeats),
+        "numpy_bincount_est_1m_ms": median_ms(lambda: _bincount_tensor(ev), repeats),
         "sim_fused_fps": fused_fps,
         "sim_events_fps": events_fps,
         "sim_events_per_frame": per_frame,

@@ -10,7 +10,7 @@ import platform
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="benchmark stages (render, events, track, all); medians after warm-up",
+        help="benchmark stages (render, events, nets, track, all); medians after warm-up",
         description="Time rgbde's stages on this machine: medians over repeated runs after a warm-up, "
         "with peers timed in the same run where they are installed.",
     )
@@ -32,13 +32,19 @@ def _bench_events(repeats):
     return bench_events(**({} if repeats is None else {"repeats": repeats}))
 
 
+def _bench_nets(repeats):
+    from rgbde.bench.nets import bench_nets
+
+    return bench_nets(**({} if repeats is None else {"repeats": repeats}))
+
+
 def _bench_track(repeats):
     from rgbde.bench.track import bench_track
 
     return bench_track(**({} if repeats is None else {"repeats": repeats}))
 
 
-_STAGES = {"render": _bench_render, "events": _bench_events, "track": _bench_track}
+_STAGES = {"render": _bench_render, "events": _bench_events, "nets": _bench_nets, "track": _bench_track}
 
 
 def machine() -> dict:
@@ -46,12 +52,31 @@ def machine() -> dict:
 
     import numpy as np
 
-    return {
+    info = {
         "python": platform.python_version(),
-        "processor": platform.processor() or platform.machine(),
+        "processor": _cpu_name() or platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),
+        "load_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
         "numpy": np.__version__,
     }
+    for mod in ("torch", "onnxruntime", "moderngl"):
+        try:
+            info[mod] = __import__(mod).__version__
+        except Exception:  # not installed or no version: leave it out
+            pass
+    return info
+
+
+def _cpu_name() -> str | None:
+    """The CPU model from /proc/cpuinfo (Linux), else None."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.geometry.conventions import mm_from_m
+
 
 def _trackers(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
@@ -41,13 +43,31 @@ def register(sub) -> None:
     q.add_argument("--tracker", default="cascade", help="frame, event, cascade or icp")
     q.add_argument("--out", type=Path, required=True, help="output .npy of poses")
     q.add_argument("--video", type=Path, default=None, help="also write an overlay MP4")
+    q.add_argument("--realtime", action="store_true",
+                   help="replay the sequence at its recorded rate through the streaming tracker (event packets "
+                        "and frames as they arrive); report dropped frames, latency percentiles and peak memory")
+    q.add_argument("--speed", type=float, default=1.0, help="replay speed factor for --realtime (default 1)")
+    q.add_argument("--json", action="store_true", help="print the summary as JSON")
     _weights_args(q)
     q.set_defaults(func=run_track)
 
 
 def _weights_args(p) -> None:
+    from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
+
     p.add_argument("--event-weights", type=Path, default=None, help="event net .safetensors (default: shipped)")
     p.add_argument("--frame-weights", type=Path, default=None, help="RGB-D net .safetensors (default: shipped)")
+    p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
+                   help=f"how the networks run: onnx (ONNX Runtime, the fast path) or torch (eager, the "
+                        f"reference); default {DEFAULT_BACKEND}")
+    p.add_argument("--threads", type=int, default=None,
+                   help="intra-op threads per network (default: RGBDE_THREADS or min(2, cores))")
+
+
+def _factory(name: str, args):
+    from rgbde.track.factory import tracker_factory
+
+    return tracker_factory(name, weights=_weights(args), backend=args.backend, threads=args.threads)
 
 
 def _weights(args) -> dict:
@@ -57,10 +77,9 @@ def _weights(args) -> dict:
 def run_evaluate(args: argparse.Namespace) -> int:
     from rgbde.io import load_sequence
     from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
-    from rgbde.track.factory import tracker_factory
     from rgbde.track.protocol import Protocol
 
-    factories = {t: tracker_factory(t, weights=_weights(args)) for t in args.trackers}
+    factories = {t: _factory(t, args) for t in args.trackers}
     sequences = {}
     try:
         for path in args.data:
@@ -68,6 +87,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         results = evaluate_sequences(sequences, factories, args.fps, protocol=Protocol.named(args.protocol))
         summary = summarise(results)
         summary["protocol"] = args.protocol
+        summary["backend"] = args.backend
         if args.out is not None:
             _write_outputs(args.out, summary, results, sequences, skip_video=args.no_video)
     finally:
@@ -111,23 +131,65 @@ def run_track(args: argparse.Namespace) -> int:
     from rgbde.io import load_sequence
     from rgbde.io.atomic import atomic_write_path
     from rgbde.track.evaluate import track_sequence
-    from rgbde.track.factory import tracker_factory
     from rgbde.track.protocol import Protocol
 
     with load_sequence(args.data) as seq:
-        tracker = tracker_factory(args.tracker, weights=_weights(args))(seq)
+        tracker = _factory(args.tracker, args)(seq)
+        if args.realtime:
+            return _track_realtime(args, seq, tracker)
         # No resets: thresholds that never trigger.
         never = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf)
         run = track_sequence(tracker, seq, protocol=never)
         with atomic_write_path(args.out) as tmp:
             with open(tmp, "wb") as f:
                 np.save(f, run.T_est)
-        print(f"wrote {args.out}: {len(run.T_est)} poses; mean error {run.trans_err_m[1:].mean() * 1e3:.1f} mm, "
-              f"{run.rot_err_deg[1:].mean():.1f} deg; median {np.median(run.step_ms[1:]):.1f} ms per frame")
+        te_mm, step_ms = mm_from_m(run.trans_err_m[1:].mean()), float(np.median(run.step_ms[1:]))
+        summary = {"poses": len(run.T_est), "mean_trans_err_mm": float(te_mm),
+                   "mean_rot_err_deg": float(run.rot_err_deg[1:].mean()), "median_step_ms": float(step_ms),
+                   "backend": args.backend}
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print(f"wrote {args.out}: {len(run.T_est)} poses; mean error {te_mm:.1f} mm, "
+                  f"{run.rot_err_deg[1:].mean():.1f} deg; median {step_ms:.1f} ms per frame ({args.backend})")
         if args.video is not None:
             from rgbde.assets import default_object
             from rgbde.viz.video import overlay_video
 
             overlay_video(seq, {args.tracker: run}, args.video, mesh=default_object().mesh)
             print(f"wrote {args.video}")
+    return 0
+
+
+def _track_realtime(args, seq, tracker) -> int:
+    from rgbde.geometry import rotation_error_deg, translation_error_m
+    from rgbde.io.atomic import atomic_write_path
+    from rgbde.track.stream import replay, replay_fps
+
+    report = replay(tracker, seq, realtime=True, speed=args.speed)
+    # Poses of every frame: a dropped frame keeps the last pose produced before it.
+    poses = np.zeros((seq.num_frames, 4, 4))
+    last = 0
+    for k in range(seq.num_frames):
+        while last + 1 < len(report.frame_index) and report.frame_index[last + 1] <= k:
+            last += 1
+        poses[k] = report.poses[last]
+    with atomic_write_path(args.out) as tmp:
+        with open(tmp, "wb") as f:
+            np.save(f, poses)
+    summary = report.summary()
+    summary.update({"tracker": args.tracker, "backend": args.backend, "speed": args.speed,
+                    "source_fps": replay_fps(seq)})
+    if seq.T_rgb_obj is not None:
+        gt = seq.T_rgb_obj[report.frame_index]
+        summary["mean_trans_err_mm"] = float(mm_from_m(np.mean([translation_error_m(a, b)
+                                                              for a, b in zip(report.poses, gt)])))
+        summary["mean_rot_err_deg"] = float(np.mean([rotation_error_deg(a, b) for a, b in zip(report.poses, gt)]))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {args.out}: replayed {summary['frames']} frames at {args.speed:g}x "
+              f"({summary['source_fps']:.1f} fps): tracked {summary['tracked']}, dropped {summary['dropped']}; "
+              f"latency p50 {summary['latency_p50_ms']:.1f} ms, p90 {summary['latency_p90_ms']:.1f} ms, "
+              f"p99 {summary['latency_p99_ms']:.1f} ms; peak RSS {summary['peak_rss_mb']:.0f} MiB")
     return 0

@@ -17,6 +17,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True,
                    help="run folder (log.csv, loss.png, last.pt, best.pt, best.safetensors); "
                         "an existing run there is continued")
+    p.add_argument("--init", type=Path, metavar="WEIGHTS",
+                   help="warm start (fine-tune) from a weights file of this kind and input size; "
+                        "keeps its normalisation")
     p.add_argument("--epochs", type=int, help="override the config's epoch count")
     p.add_argument("--workers", type=int, help="override the config's DataLoader workers")
     p.add_argument("--threads", type=int, help="override the config's torch threads per process")
@@ -44,6 +47,12 @@ def run(args: argparse.Namespace) -> int:
         overrides["num_workers"] = args.workers
     if args.threads is not None:
         overrides["threads"] = args.threads
+    if args.init is not None:
+        if not args.init.is_file():
+            from rgbde.errors import InputError
+
+            raise InputError(args.init, "no such weights file (--init)")
+        overrides["init_weights"] = str(args.init.resolve())
     cfg = train_config(args.config, **overrides)
     result = train(args.kind, cfg, out=args.out, data=args.data, val_data=args.val, on_the_fly=args.on_the_fly,
                    progress=not args.no_progress, stop_after_epochs=args.stop_after)

@@ -75,6 +75,11 @@ def s_from_us(t_us):
     return np.asarray(t_us, dtype=np.float64) / US_PER_S
 
 
+def ms_from_s(t_s):
+    """Seconds -> milliseconds (float64; durations and latencies in reports)."""
+    return np.asarray(t_s, dtype=np.float64) * 1e3
+
+
 def rad_from_deg(x):
     """Degrees -> radians."""
     return np.deg2rad(np.asarray(x, dtype=np.float64))

@@ -56,6 +56,7 @@ class TrainConfig:
     channels_last: bool = True
     seed: int = 0
     log_every_steps: int = 50
+    init_weights: str = ""  # warm start: a weights file of this kind and input size ("" = fresh init)
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "lr_step_epochs"):
@@ -370,8 +371,14 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
 
     # ---- model, optimiser, schedule
     torch.manual_seed(cfg.seed * 1000 + 0)  # identical initial weights on every rank
-    model = registry.make_network(kind, data_cfg.input_size)
-    if hasattr(model, "fit_normalisation"):
+    if cfg.init_weights:
+        # Fine-tuning keeps the weights' own normalisation buffers: refitting
+        # them would change what every trained filter sees.
+        model, _ = weights_mod.load_weights(cfg.init_weights, kind=kind, input_size=data_cfg.input_size)
+        model.train()
+    else:
+        model = registry.make_network(kind, data_cfg.input_size)
+    if hasattr(model, "fit_normalisation") and not cfg.init_weights:
         n_fit = min(cfg.normalisation_samples, len(train_set))
         fit_idx = epoch_order(len(train_set), cfg.seed, 2**31 - 1)[:n_fit]  # its own stream
         items = [train_set[int(i)] for i in fit_idx]

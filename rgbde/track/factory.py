@@ -8,16 +8,22 @@ extrinsics come from the sequence).
 from __future__ import annotations
 
 from rgbde.errors import InputError
+from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
 
 TRACKERS = ("frame", "event", "cascade", "icp")
 
 
-def tracker_factory(name: str, *, weights: dict | None = None):
+def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DEFAULT_BACKEND,
+                    threads: int | None = None):
     """``factory(seq) -> tracker`` for tracker ``name``.
 
     ``weights`` may map ``"event"``/``"frame"`` to safetensors files
-    (default: the shipped ones).
+    (default: the shipped ones); ``backend`` runs the networks (``onnx``, the
+    fast path, or ``torch``, the reference; ``rgbde.track.backends``) with
+    ``threads`` intra-op threads.
     """
+    if backend not in BACKENDS:
+        raise InputError("backend", f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     from rgbde.assets import default_object
 
     weights = weights or {}
@@ -33,14 +39,17 @@ def tracker_factory(name: str, *, weights: dict | None = None):
         from rgbde.track.learned import CascadeTracker, EventTracker, FrameTracker
         from rgbde.track.predictors import load_event_predictor, load_frame_predictor
 
+        opts = {"backend": backend, "threads": threads}
+
         def make_learned(seq):
             if name == "frame":
-                return FrameTracker(load_frame_predictor(weights.get("frame"), seq.rgb_camera), seq.rgb_camera)
-            ev = load_event_predictor(weights.get("event"), seq.event_camera)
+                return FrameTracker(load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
+                                    seq.rgb_camera)
+            ev = load_event_predictor(weights.get("event"), seq.event_camera, **opts)
             if name == "event":
                 return EventTracker(ev, seq.rgb_camera, seq.T_event_rgb)
-            return CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera), seq.rgb_camera,
-                                  seq.T_event_rgb)
+            return CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
+                                  seq.rgb_camera, seq.T_event_rgb)
 
         return make_learned
     raise InputError("trackers", f"unknown tracker {name!r}; expected one of {', '.join(TRACKERS)}")

@@ -9,7 +9,9 @@ Each predictor owns its preprocessing, the same code path as its training data:
 * frame: ``rgbde.learn.frame_samples.frame_input_from_observation`` (r(P)
   rendered into the crop of the previous pose, the RGB-D frame cropped there).
 
-Outputs are denormalised with the label ranges stored in the weights.
+Outputs are denormalised with the label ranges stored in the weights. The
+networks run on a backend of ``rgbde.track.backends`` (ONNX Runtime by
+default, eager PyTorch as the reference).
 """
 
 from __future__ import annotations
@@ -17,20 +19,29 @@ from __future__ import annotations
 import numpy as np
 
 from rgbde.geometry import CameraModel, box_crop
+from rgbde.track.backends import DEFAULT_BACKEND, TorchNet, load_net
 
 
-def _torch_threads() -> None:
-    import torch
+def _as_net(net):
+    """A backend callable; a bare torch module is wrapped in ``TorchNet`` (the reference path)."""
+    try:
+        import torch
 
-    # Trackers run one sample at a time: intra-op threads beyond the cores only fight.
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+        if isinstance(net, torch.nn.Module):
+            return TorchNet(net)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+    return net
 
 
 class EventNetPredictor:
-    """The event net as an ``EventDeltaPredictor`` (delta in the event camera frame)."""
+    """The event net as an ``EventDeltaPredictor`` (delta in the event camera frame).
 
-    def __init__(self, model, meta: dict, event_camera: CameraModel, *, object_width_m: float | None = None):
-        self.model = model
+    ``net``: a backend of ``rgbde.track.backends`` (or a torch module).
+    """
+
+    def __init__(self, net, meta: dict, event_camera: CameraModel, *, object_width_m: float | None = None):
+        self.net = _as_net(net)
         self.meta = meta
         self.camera = event_camera
         data = meta.get("data_config", {})
@@ -41,69 +52,62 @@ class EventNetPredictor:
         self.width_m = float(box if box is not None else (object_width_m or 0.18))
         self.trans_range = float(meta["trans_range_m"])
         self.rot_range = float(meta["rot_range_rad"])
-        _torch_threads()
 
     def network_input(self, events, t0_us: int, t1_us: int, T_event_obj: np.ndarray) -> np.ndarray:
         """(bins, S, S) float32 raw counts for the window ``[t1_us - window, t1_us)``."""
-        from rgbde.events import crop_tensor, spike_tensor
+        from rgbde.events import cropped_spike_tensor
 
         t_start = int(t1_us) - self.window_us
         ev = events[(events["t"] >= t_start) & (events["t"] < t1_us)] if len(events) else events
-        full = spike_tensor(ev, self.camera.width, self.camera.height, t0_us=t_start, window_us=self.window_us,
-                            bins=self.bins)
         window = box_crop(self.camera, T_event_obj, self.width_m)
-        return crop_tensor(full, window, self.size)
+        return cropped_spike_tensor(ev, self.camera.width, self.camera.height, window, t0_us=t_start,
+                                    window_us=self.window_us, bins=self.bins, out_size=self.size)
 
     def predict(self, events, t0_us, t1_us, T_event_obj):
-        import torch
-
         if T_event_obj[2, 3] <= 0:
             return np.zeros(3), np.zeros(3)
-        x = torch.from_numpy(np.ascontiguousarray(self.network_input(events, t0_us, t1_us, T_event_obj)))[None]
-        with torch.inference_mode():
-            y = self.model(x)[0].double().numpy()
+        y = self.net(self.network_input(events, t0_us, t1_us, T_event_obj)[None])
         return y[:3] * self.trans_range, y[3:] * self.rot_range
 
 
 class FrameNetPredictor:
-    """The RGB-D net as a ``FrameDeltaPredictor`` (delta in the RGB camera frame)."""
+    """The RGB-D net as a ``FrameDeltaPredictor`` (delta in the RGB camera frame).
 
-    def __init__(self, model, meta: dict, rgb_camera: CameraModel, ctx=None):
+    ``net``: a backend of ``rgbde.track.backends`` (or a torch module).
+    """
+
+    def __init__(self, net, meta: dict, rgb_camera: CameraModel, ctx=None):
         from rgbde.learn.context import default_context
 
-        self.model = model
+        self.net = _as_net(net)
         self.meta = meta
         self.camera = rgb_camera
         self.size = int(meta["input_size"])
         self.ctx = ctx or default_context()
         self.trans_range = float(meta["trans_range_m"])
         self.rot_range = float(meta["rot_range_rad"])
-        _torch_threads()
 
     def predict(self, rgb, depth, T_rgb_obj):
-        import torch
-
         from rgbde.learn.frame_samples import frame_input_from_observation
 
         a, b = frame_input_from_observation(rgb, depth, self.camera, T_rgb_obj, self.ctx, self.size)
-        ta = torch.from_numpy(np.asarray(a, dtype=np.float32))[None]
-        tb = torch.from_numpy(np.asarray(b, dtype=np.float32))[None]
-        with torch.inference_mode():
-            y = self.model(ta, tb)[0].double().numpy()
+        y = self.net(np.asarray(a, dtype=np.float32)[None], np.asarray(b, dtype=np.float32)[None])
         return y[:3] * self.trans_range, y[3:] * self.rot_range
 
 
-def load_event_predictor(path, event_camera: CameraModel) -> EventNetPredictor:
-    """The event net from ``path`` (default: the shipped weights)."""
-    from rgbde.learn.weights import load_weights, shipped_path
+def load_event_predictor(path, event_camera: CameraModel, *, backend: str = DEFAULT_BACKEND,
+                         threads: int | None = None) -> EventNetPredictor:
+    """The event net from ``path`` (default: the shipped weights) on ``backend``."""
+    from rgbde.learn.weights import shipped_path
 
-    model, meta = load_weights(path or shipped_path("event"), kind="event")
-    return EventNetPredictor(model, meta, event_camera)
+    net, meta = load_net(path or shipped_path("event"), "event", backend=backend, threads=threads)
+    return EventNetPredictor(net, meta, event_camera)
 
 
-def load_frame_predictor(path, rgb_camera: CameraModel) -> FrameNetPredictor:
-    """The RGB-D net from ``path`` (default: the shipped weights)."""
-    from rgbde.learn.weights import load_weights, shipped_path
+def load_frame_predictor(path, rgb_camera: CameraModel, *, backend: str = DEFAULT_BACKEND,
+                         threads: int | None = None) -> FrameNetPredictor:
+    """The RGB-D net from ``path`` (default: the shipped weights) on ``backend``."""
+    from rgbde.learn.weights import shipped_path
 
-    model, meta = load_weights(path or shipped_path("frame"), kind="frame")
-    return FrameNetPredictor(model, meta, rgb_camera)
+    net, meta = load_net(path or shipped_path("frame"), "frame", backend=backend, threads=threads)
+    return FrameNetPredictor(net, meta, rgb_camera)
