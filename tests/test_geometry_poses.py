@@ -165,3 +165,21 @@ def test_delta_round_trip_and_change_of_camera():
     np.testing.assert_allclose(
         apply_delta(compose(T_b_a, T_a_prev), tb, rb), compose(T_b_a, T_a_next), atol=1e-12
     )
+
+
+def test_view_rotation_turns_the_optical_axis_onto_the_object_ray():
+    from rgbde.geometry import view_rotation
+
+    np.testing.assert_allclose(view_rotation(np.array([0.0, 0.0, 0.7])), np.eye(3), atol=1e-15)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        t = np.array([*rng.uniform(-0.4, 0.4, 2), rng.uniform(0.3, 1.0)])
+        R = view_rotation(t)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        np.testing.assert_allclose(R @ [0, 0, 1], t / np.linalg.norm(t), atol=1e-12)
+        # The smallest such rotation: its axis is perpendicular to both the optical axis and the ray,
+        # and its angle is the angle between them.
+        rv = Rotation.from_matrix(R).as_rotvec()
+        assert abs(rv[2]) < 1e-12 and abs(rv @ t) < 1e-12
+        assert np.linalg.norm(rv) == pytest.approx(np.arccos(t[2] / np.linalg.norm(t)))

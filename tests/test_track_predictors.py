@@ -56,3 +56,21 @@ def test_weights_of_the_wrong_kind_are_refused(weights):
         load_event_predictor(weights["frame"], RIG.event_camera)
     with pytest.raises(InputError, match="does not exist"):
         load_frame_predictor(weights["frame"].with_name("missing.safetensors"), RIG.rgb_camera)
+
+
+def test_deltas_come_from_the_view_frame_of_an_off_axis_object(weights):
+    """The nets learn with the object on the optical axis: their delta is turned by ``view_rotation``."""
+    from rgbde.geometry import view_rotation
+
+    pred = load_event_predictor(weights["event"], RIG.event_camera)
+    y = np.array([0.5, -0.25, 0.1, 0.2, 0.0, -0.4])
+    pred.net = lambda *inputs: y  # a fixed network output
+    T_ev = make_pose(np.eye(3), [0.15, -0.1, 0.6])
+    R = view_rotation(T_ev[:3, 3])
+    t_d, r_d = pred.predict(make_events([], [], [], []), 0, 33_333, T_ev)
+    np.testing.assert_allclose(t_d, R @ (y[:3] * pred.trans_range), atol=1e-15)
+    np.testing.assert_allclose(r_d, R @ (y[3:] * pred.rot_range), atol=1e-15)
+    pred.view_frame = False
+    t_raw, _ = pred.predict(make_events([], [], [], []), 0, 33_333, T_ev)
+    np.testing.assert_allclose(t_raw, y[:3] * pred.trans_range)
+    assert np.linalg.norm(t_raw - t_d) > 1e-3  # 15 deg off the axis: not a no-op

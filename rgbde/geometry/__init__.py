@@ -74,6 +74,6 @@ __all__ = [
     "validate_pose",
 ]
 
-from rgbde.geometry.delta import apply_delta, delta_between, rotate_delta  # noqa: E402
+from rgbde.geometry.delta import apply_delta, delta_between, rotate_delta, view_rotation  # noqa: E402
 
-__all__ += ["apply_delta", "delta_between", "rotate_delta"]
+__all__ += ["apply_delta", "delta_between", "rotate_delta", "view_rotation"]

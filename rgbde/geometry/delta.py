@@ -53,3 +53,27 @@ def rotate_delta(T_b_a: np.ndarray, t_d: np.ndarray, rotvec_d: np.ndarray) -> tu
     """
     R = np.asarray(T_b_a, dtype=np.float64)[:3, :3]
     return np.asarray(t_d, dtype=np.float64) @ R.T, np.asarray(rotvec_d, dtype=np.float64) @ R.T
+
+
+def view_rotation(t_cam_obj: np.ndarray) -> np.ndarray:
+    """``R_cam_view`` (3, 3): the smallest rotation turning the optical axis onto the ray to the object.
+
+    The view frame is the camera turned to look straight at the object centre
+    ``t_cam_obj`` (3,) [m] (its z axis along the ray, no added roll). The
+    networks are trained with the object on the optical axis, where the two
+    frames coincide; an object seen off-axis shows in its crop roughly as the
+    view camera would see it, so a delta the network predicts is a delta in
+    the view frame: ``rotate_delta(make_pose(R_cam_view), t_d, rotvec_d)``
+    brings it into the camera's axes. Identity for an object on the axis.
+    """
+    t = np.asarray(t_cam_obj, dtype=np.float64).reshape(3)
+    n = np.linalg.norm(t)
+    if not n > 0:
+        return np.eye(3)
+    d = t / n
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, d)
+    s, c = np.linalg.norm(axis), float(d[2])
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else matrix_from_rotvec(np.array([np.pi, 0.0, 0.0]))
+    return matrix_from_rotvec(axis / s * np.arctan2(s, c))

@@ -18,8 +18,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbde.geometry import CameraModel, box_crop
+from rgbde.geometry import CameraModel, box_crop, view_rotation
 from rgbde.track.backends import DEFAULT_BACKEND, TorchNet, load_net
+
+
+def _to_camera_axes(y: np.ndarray, trans_range: float, rot_range: float, t_cam_obj, view_frame: bool):
+    """Network output (6,) -> ``(t_d, rotvec_d)`` in camera axes (from the view frame if ``view_frame``)."""
+    t_d, r_d = y[:3] * trans_range, y[3:] * rot_range
+    if view_frame:
+        R = view_rotation(t_cam_obj)
+        t_d, r_d = R @ t_d, R @ r_d
+    return t_d, r_d
 
 
 def _as_net(net):
@@ -40,8 +49,10 @@ class EventNetPredictor:
     ``net``: a backend of ``rgbde.track.backends`` (or a torch module).
     """
 
-    def __init__(self, net, meta: dict, event_camera: CameraModel, *, object_width_m: float | None = None):
+    def __init__(self, net, meta: dict, event_camera: CameraModel, *, object_width_m: float | None = None,
+                 view_frame: bool = True):
         self.net = _as_net(net)
+        self.view_frame = view_frame
         self.meta = meta
         self.camera = event_camera
         data = meta.get("data_config", {})
@@ -67,7 +78,7 @@ class EventNetPredictor:
         if T_event_obj[2, 3] <= 0:
             return np.zeros(3), np.zeros(3)
         y = self.net(self.network_input(events, t0_us, t1_us, T_event_obj)[None])
-        return y[:3] * self.trans_range, y[3:] * self.rot_range
+        return _to_camera_axes(y, self.trans_range, self.rot_range, T_event_obj[:3, 3], self.view_frame)
 
 
 class FrameNetPredictor:
@@ -76,10 +87,11 @@ class FrameNetPredictor:
     ``net``: a backend of ``rgbde.track.backends`` (or a torch module).
     """
 
-    def __init__(self, net, meta: dict, rgb_camera: CameraModel, ctx=None):
+    def __init__(self, net, meta: dict, rgb_camera: CameraModel, ctx=None, *, view_frame: bool = True):
         from rgbde.learn.context import default_context
 
         self.net = _as_net(net)
+        self.view_frame = view_frame
         self.meta = meta
         self.camera = rgb_camera
         self.size = int(meta["input_size"])
@@ -92,7 +104,7 @@ class FrameNetPredictor:
 
         a, b = frame_input_from_observation(rgb, depth, self.camera, T_rgb_obj, self.ctx, self.size)
         y = self.net(np.asarray(a, dtype=np.float32)[None], np.asarray(b, dtype=np.float32)[None])
-        return y[:3] * self.trans_range, y[3:] * self.rot_range
+        return _to_camera_axes(y, self.trans_range, self.rot_range, T_rgb_obj[:3, 3], self.view_frame)
 
 
 def load_event_predictor(path, event_camera: CameraModel, *, backend: str = DEFAULT_BACKEND,
