@@ -42,6 +42,9 @@ def test_evaluate_icp_and_oracle_cascade(seq_path):
     assert s["mean_trans_err_mm"]["oracle"]["30"] < 1e-6
     assert s["failures"]["icp"]["30"] <= 12
     assert "| oracle | 0 | 0 |" in failure_table(s)
+    pf = s["per_frame_errors"]["oracle"]
+    assert pf["slow"]["frames"] + pf["fast"]["frames"] == 12
+    assert all(g["trans_err_mm"] < 1e-6 for g in pf.values() if g["frames"])
 
 
 def test_evaluate_cli_writes_results_plots_and_video(seq_path, tmp_path, capsys):

@@ -24,6 +24,9 @@ from rgbde.track.protocol import Protocol, TrackingRun, event_windows, kept_fram
 
 TrackerFactory = Callable[[object], object]  # sequence -> tracker
 
+#: The issue's / paper's "fast" frames: more than this true translation since the previous frame [mm].
+FAST_MM_PER_FRAME = 20.0
+
 
 @dataclass
 class SequenceResult:
@@ -134,6 +137,26 @@ def summarise(results: list[SequenceResult]) -> dict:
             out["median_step_ms"][t][str(fps)] = float(np.median(ms)) if ms.size else None
     for r in results:
         out["per_sequence"][r.name] = {t: {str(f): r.runs[t][f].failures for f in fps_list} for t in trackers}
+    out["per_frame_errors"] = per_frame_errors(results)
+    return out
+
+
+def per_frame_errors(results: list[SequenceResult], fast_mm: float = FAST_MM_PER_FRAME) -> dict:
+    """Mean per-frame errors (reset every frame) below and above ``fast_mm`` of true motion per frame.
+
+    ``{tracker: {"slow"|"fast": {"frames", "trans_err_mm", "rot_err_deg"}}}`` (means; None without frames).
+    """
+    out: dict = {}
+    trackers = list(results[0].per_frame) if results else []
+    for t in trackers:
+        speed = np.concatenate([r.speed_mm_per_frame[r.per_frame[t].kept[1:]] for r in results])
+        te = mm_from_m(np.concatenate([r.per_frame[t].trans_err_m[1:] for r in results]))
+        re = np.concatenate([r.per_frame[t].rot_err_deg[1:] for r in results])
+        out[t] = {}
+        for name, sel in (("slow", speed < fast_mm), ("fast", speed >= fast_mm)):
+            n = int(sel.sum())
+            out[t][name] = {"frames": n, "trans_err_mm": float(te[sel].mean()) if n else None,
+                            "rot_err_deg": float(re[sel].mean()) if n else None}
     return out
 
 
