@@ -27,9 +27,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_on_sigterm() -> None:
+    """Turn SIGTERM (a scheduler's or ``kill``'s stop) into ``SystemExit`` so that ``finally`` blocks
+    and context managers run: atomic writers then delete their temporary files instead of leaving them."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _exit_on_sigterm()
     try:
         return int(args.func(args) or 0)
     except RgbdeError as exc:

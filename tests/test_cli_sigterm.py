@@ -1,0 +1,25 @@
+"""A killed command leaves nothing half-written: SIGTERM runs the atomic writers' clean-up."""
+
+import signal
+import subprocess
+import sys
+import time
+
+
+def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path):
+    out = tmp_path / "seq.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "rgbde.cli.main", "simulate", "sequence", "--motion", "fast",
+                             "--seconds", "20", "--seed", "1", "--rgb-scale", "0.25", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(tmp_path.glob(".seq.h5.tmp-*")):  # the writer has started
+            assert proc.poll() is None, "the simulation ended before it could be interrupted"
+            assert time.monotonic() < deadline, "no temporary file appeared"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
