@@ -97,3 +97,34 @@ def test_simulate_refuses_to_overwrite(short_sequence):
     path, cfg = short_sequence
     with pytest.raises(InputError, match="exists"):
         simulate_sequence(path, cfg, progress=False)
+
+
+def test_swaying_background_fires_events_away_from_the_object(short_sequence, tmp_path):
+    """A static background makes no events of its own; a swaying one fires them all over the sensor."""
+    from dataclasses import replace
+
+    from rgbde.synth.sequence import background_offset_px
+
+    path, cfg = short_sequence
+    sway = replace(cfg, background_sway_px_s=300.0, noise=False)
+    still = replace(cfg, noise=False)
+    t = np.linspace(0, 2e6, 2001)
+    speed = np.abs(np.diff(background_offset_px(sway, t))) / np.diff(t / 1e6)
+    assert speed.max() == pytest.approx(300.0, rel=1e-3)  # the configured peak speed
+    counts = {}
+    for name, c in (("still", still), ("sway", sway)):
+        p = simulate_sequence(tmp_path / f"{name}.h5", c, progress=False)
+        with load_sequence(p) as seq:
+            far = 0
+            for i in range(1, seq.num_frames):
+                T_ev = compose(seq.T_event_rgb, seq.T_rgb_obj[i])
+                cu, cv = seq.event_camera.project(T_ev[:3, 3])
+                w = seq.events_between(int(seq.frame_t_us[i - 1]), int(seq.frame_t_us[i]))
+                far += int((np.hypot(w["x"] - cu, w["y"] - cv) > 120).sum())
+            counts[name] = far
+            rgb0 = np.asarray(seq.rgb[0])
+        counts[name + "_rgb0"] = rgb0
+    assert counts["still"] == 0  # no noise, static background: nothing fires far from the object
+    assert counts["sway"] > 5000, counts["sway"]
+    # Same seed, same photo and object: the frames differ only because the background moved.
+    assert np.abs(counts["sway_rgb0"].astype(int) - counts["still_rgb0"].astype(int)).mean() < 1.0  # t=0: no shift

@@ -3,8 +3,10 @@
 The default object moves along a smooth random trajectory in front of the
 default rig (``rgbde.rig``), over a background photo on a plane orthogonal to
 each camera's optical axis (each camera sees its own plane at the same distance:
-with the default rig's 2 deg toe-in the two planes differ by under 2 deg; the
-background is static, so it makes no events either way). RGB and depth are
+with the default rig's 2 deg toe-in the two planes differ by under 2 deg). The
+background is static, so it makes no events, unless ``background_sway_px_s``
+sways it horizontally (a hand-held rig or moving clutter): then it fires
+events everywhere and the render times also bound its motion to half a pixel. RGB and depth are
 rendered at the frame rate; the event camera's view is rendered often enough
 that the object moves at most half a pixel between renders (ESIM's flow rule,
 ``motion_sample_times``) and turned into events by ``rgbde.events.simulator``,
@@ -24,7 +26,7 @@ from tqdm import tqdm
 
 from rgbde.assets import background_photo, background_photos, default_object
 from rgbde.geometry import compose
-from rgbde.geometry.conventions import US_PER_S
+from rgbde.geometry.conventions import US_PER_S, s_from_us
 from rgbde.rig import Rig, default_rig
 from rgbde.synth.kinect_depth import KinectDepthModel
 from rgbde.synth.trajectory import motion_trajectory, random_trajectory
@@ -49,6 +51,48 @@ class SequenceConfig:
     exposure_s: float = 0.0  # RGB motion blur: sub-frame renders averaged over this exposure
     blur_subframes: int = 5
     kinect_depth: bool = False  # bias, distance-dependent noise, holes at edges, mm quantisation
+    background_sway_px_s: float = 0.0  # peak speed of a swaying background [event-camera px/s]; 0 = static
+    background_sway_period_s: float = 2.0  # period of the sway (horizontal, sinusoidal) [s]
+
+
+def background_offset_px(config: SequenceConfig, t_us) -> np.ndarray:
+    """Horizontal shift [event-camera px] of the swaying background at ``t_us``: ``A sin(2 pi t / T)``.
+
+    The amplitude is chosen so that the peak speed is ``background_sway_px_s``:
+    ``A = v T / (2 pi)`` (a hand-held camera's sway, or clutter moving behind the object).
+    """
+    if config.background_sway_px_s <= 0:
+        return np.zeros(np.shape(t_us))
+    period = float(config.background_sway_period_s)
+    amp = config.background_sway_px_s * period / (2.0 * np.pi)
+    return amp * np.sin(2.0 * np.pi * s_from_us(t_us) / period)
+
+
+def _background_at(photo: np.ndarray, config: SequenceConfig, t_us: int, sensor_width_px: int, distance_m: float):
+    """The background plane at ``t_us``: the photo shifted by the sway (sub-pixel, mirrored at its edges)."""
+    import cv2
+
+    from rgbde.render import Background
+
+    if config.background_sway_px_s <= 0:
+        return Background(photo, distance_m)
+    shift = float(background_offset_px(config, t_us)) * photo.shape[1] / float(sensor_width_px)
+    M = np.array([[1.0, 0.0, shift], [0.0, 1.0, 0.0]])
+    moved = cv2.warpAffine(photo, M, (photo.shape[1], photo.shape[0]), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT_101)
+    return Background(moved, distance_m)
+
+
+def _with_background_samples(times: np.ndarray, config: SequenceConfig, t0_us: int, t1_us: int,
+                             max_px: float = 0.5) -> np.ndarray:
+    """Add render times so that the swaying background moves at most ``max_px`` between renders too."""
+    if config.background_sway_px_s <= 0:
+        return times
+    n = int(np.ceil(config.background_sway_px_s * s_from_us(t1_us - t0_us) / max_px))
+    if n <= len(times) - 1:
+        return times
+    grid = np.rint(np.linspace(t0_us, t1_us, n + 1)).astype(np.int64)
+    return np.unique(np.concatenate([times, grid]))
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
@@ -112,16 +156,22 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
     depth_model = KinectDepthModel() if config.kinect_depth else None
     depth_rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(3)[2])
     photo_name = background_photos()[rng.integers(len(background_photos()))]
-    background = Background(background_photo(photo_name), config.background_distance_m)
+    photo = background_photo(photo_name)
+    background = Background(photo, config.background_distance_m)
     rgb_camera = rig.rgb_camera if config.rgb_scale == 1.0 else rig.rgb_camera.scaled(config.rgb_scale)
     ev_cam = rig.event_camera
     obj = default_object()
     renderer = Renderer()
 
+    def background_at(t_us: int):
+        if config.background_sway_px_s <= 0:
+            return background
+        return _background_at(photo, config, int(t_us), ev_cam.width, config.background_distance_m)
+
     def render_event_view(t_us: int):
         T_event_obj = compose(rig.T_event_rgb, trajectory.pose(t_us / US_PER_S))
         return renderer.render(obj.mesh, T_event_obj, ev_cam, ambient_ratio=config.ambient_ratio,
-                               background=background)
+                               background=background_at(t_us))
 
     last = {}  # the latest render: the simulator's last sample is the APS frame's time
 
@@ -159,16 +209,17 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
             t = int(frame_t_us[i])
             T_rgb_obj = trajectory.pose(t / US_PER_S)
             frame = renderer.render(obj.mesh, T_rgb_obj, rgb_camera, ambient_ratio=config.ambient_ratio,
-                                    background=background)
+                                    background=background_at(t))
             rgb = frame.rgb
             if config.exposure_s > 0 and config.blur_subframes > 1:
-                rgb = _blurred_rgb(renderer, obj.mesh, trajectory, rgb_camera, t, config, background)
+                rgb = _blurred_rgb(renderer, obj.mesh, trajectory, rgb_camera, t, config, background_at)
             depth = frame.depth if depth_model is None else depth_model.apply(frame.depth, depth_rng)
             if i == 0:
                 sim.reset(intensity(t), t)
             else:
                 t_prev = int(frame_t_us[i - 1])
                 times = motion_sample_times(event_poses, ev_cam, probe_points, t_prev, t)
+                times = _with_background_samples(times, config, t_prev, t)
                 events = np.concatenate([sim.step(intensity(ts), int(ts)) for ts in times[1:]])
                 if noise_params is not None:
                     events, _ = add_white_noise(events, t_prev, t, ev_cam.width, ev_cam.height, noise_rng,
@@ -179,15 +230,16 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
     return Path(path)
 
 
-def _blurred_rgb(renderer, mesh, trajectory, camera, t_us: int, config: SequenceConfig, background) -> np.ndarray:
+def _blurred_rgb(renderer, mesh, trajectory, camera, t_us: int, config: SequenceConfig, background_at) -> np.ndarray:
     """Motion blur: the mean of ``blur_subframes`` renders spread over the exposure centred on ``t_us``.
 
+    ``background_at(t_us)`` gives the background plane at each sub-frame time.
     The ground-truth pose of the frame is the pose at ``t_us``, the exposure's middle.
     """
     half = 0.5 * config.exposure_s * US_PER_S
     acc = None
     for ts in np.linspace(t_us - half, t_us + half, config.blur_subframes):
         img = renderer.render(mesh, trajectory.pose(ts / US_PER_S), camera, ambient_ratio=config.ambient_ratio,
-                              background=background).rgb.astype(np.float32)
+                              background=background_at(int(round(ts)))).rgb.astype(np.float32)
         acc = img if acc is None else acc + img
     return np.clip(acc / config.blur_subframes + 0.5, 0, 255).astype(np.uint8)
