@@ -205,3 +205,17 @@ def test_warm_start_from_weights_keeps_their_normalisation(data, tmp_path, capsy
                  "--init", str(tmp_path / "missing.safetensors")]) == 2
     err = capsys.readouterr().err
     assert "missing.safetensors" in err and "no such weights file" in err
+
+
+def test_mirror_augmented_training_resumes_exactly(data, tmp_path):
+    cfg = tiny_config(mirror_prob=0.5)
+    train("event", cfg, out=tmp_path / "a", data=data, progress=False)
+    train("event", cfg, out=tmp_path / "b", data=data, progress=False, stop_after_epochs=1)
+    train("event", cfg, out=tmp_path / "b", data=data, progress=False)
+    plain = train("event", tiny_config(), out=tmp_path / "c", data=data, progress=False)
+    sa, sb = _state(tmp_path / "a"), _state(tmp_path / "b")
+    for k, v in sa["model"].items():
+        torch.testing.assert_close(sb["model"][k], v, atol=1e-6, rtol=0)
+    assert sa["rows"][0]["train_loss"] != pytest.approx(plain.rows[0]["train_loss"], rel=1e-6)  # it did augment
+    with pytest.raises(InputError, match="mirror_prob"):
+        tiny_config(mirror_prob=1.5)

@@ -34,6 +34,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
+from rgbde.learn.augment import mirror_batch, mirror_flags
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,7 @@ class TrainConfig:
     seed: int = 0
     log_every_steps: int = 50
     init_weights: str = ""  # warm start: a weights file of this kind and input size ("" = fresh init)
+    mirror_prob: float = 0.0  # left-right mirror augmentation (rgbde.learn.augment), per training sample
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "lr_step_epochs"):
@@ -64,6 +66,8 @@ class TrainConfig:
                 raise InputError(name, f"must be >= 1, got {getattr(self, name)}")
         if not self.lr > 0:
             raise InputError("lr", f"must be > 0, got {self.lr}")
+        if not 0.0 <= self.mirror_prob <= 1.0:
+            raise InputError("mirror_prob", f"must lie in [0, 1], got {self.mirror_prob}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise InputError("val_fraction", f"must lie in [0, 1), got {self.val_fraction}")
 
@@ -448,6 +452,9 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                        mininterval=5.0)
         for step, batch in enumerate(loader):
             *inputs, label = batch
+            if cfg.mirror_prob > 0:
+                flags = mirror_flags(label.shape[0], cfg.mirror_prob, cfg.seed, epoch, step, dist_.rank)
+                inputs, label = mirror_batch(inputs, label, flags)
             inputs = [_to(x, device, cfg.channels_last) for x in inputs]
             label = label.to(device)
             optimiser.zero_grad(set_to_none=True)
