@@ -52,3 +52,12 @@ def test_parser_lists_only_implemented_commands():
     sub = next(a for a in parser._actions if a.dest == "command")
     # `evaluate`'s module also adds `track`.
     assert set(sub.choices) == set(COMMANDS) | {"track"}
+
+
+def test_paper_scale_script_is_valid_bash():
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "train_paper_scale.sh"
+    assert subprocess.run(["bash", "-n", str(script)], capture_output=True).returncode == 0
+    assert "usage" in subprocess.run(["bash", str(script)], capture_output=True, text=True).stderr
