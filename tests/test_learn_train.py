@@ -219,3 +219,36 @@ def test_mirror_augmented_training_resumes_exactly(data, tmp_path):
     assert sa["rows"][0]["train_loss"] != pytest.approx(plain.rows[0]["train_loss"], rel=1e-6)  # it did augment
     with pytest.raises(InputError, match="mirror_prob"):
         tiny_config(mirror_prob=1.5)
+
+
+def test_precise_bn_recomputes_the_statistics_of_the_final_weights(data, tmp_path, capsys):
+    """Corrupted running statistics are replaced by the average over training batches (the CLI too)."""
+    from rgbde.cli.main import main
+    from rgbde.learn.precise_bn import batch_norm_layers, recompute_bn_stats, subset_batches
+    from rgbde.learn.train import ArrayDataset
+    from rgbde.learn.shards import open_dataset
+    from rgbde.learn.weights import load_weights, save_weights
+
+    train("event", tiny_config(epochs=1), out=tmp_path / "run", data=data, progress=False)
+    model, meta = load_weights(tmp_path / "run" / "best.safetensors")
+    source = open_dataset(data, kind="event")
+    ds = ArrayDataset(source, np.arange(len(source)), ("spikes",))
+    x = torch.stack([ds[i][0] for i in range(len(ds))])
+    # The truth: with every sample in one pass, each BN layer's cumulative mean is the batch mean.
+    recompute_bn_stats(model, [(x,)])
+    ref = [m.running_mean.clone() for m in batch_norm_layers(model)]
+    for m in batch_norm_layers(model):
+        m.running_mean.fill_(5.0)
+        m.running_var.fill_(1e-3)
+    save_weights(tmp_path / "broken.safetensors", model, meta)
+    seen = recompute_bn_stats(model, subset_batches(ds, 48, 48, seed=0, epoch=0))
+    assert seen == 48
+    for m, r in zip(batch_norm_layers(model), ref):
+        torch.testing.assert_close(m.running_mean, r, atol=1e-5, rtol=1e-4)
+        assert m.momentum == 0.1  # restored
+    assert main(["precise-bn", "event", "--weights", str(tmp_path / "broken.safetensors"), "--data", str(data),
+                 "--samples", "40", "--out", str(tmp_path / "fixed.safetensors")]) == 0
+    fixed, fixed_meta = load_weights(tmp_path / "fixed.safetensors")
+    assert fixed_meta["precise_bn"]["samples"] > 0
+    assert all(float(m.running_var.min()) > 1e-3 for m in batch_norm_layers(fixed))
+    capsys.readouterr()

@@ -36,6 +36,19 @@ def register(sub) -> None:
     add_arguments(p)
     p.set_defaults(func=run)
 
+    q = sub.add_parser("precise-bn", help="recompute a weights file's batch-norm statistics on training data",
+                       description="Replace every batch-norm layer's running mean/variance by its average over "
+                                   "training samples of DATA (the training split: the held-out part is left out) "
+                                   "and write the result as a new weights file (rgbde/learn/precise_bn.py says "
+                                   "why). The trainer does this after every epoch.")
+    q.add_argument("kind", choices=["event", "frame"], help="which network")
+    q.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
+    q.add_argument("--data", type=Path, required=True, help="dataset folder from `rgbde dataset` (same input size)")
+    q.add_argument("--samples", type=int, default=2048, help="training samples to average over (default 2048)")
+    q.add_argument("--seed", type=int, default=0, help="which samples (default 0)")
+    q.add_argument("--out", type=Path, required=True, help="output weights file")
+    q.set_defaults(func=run_precise_bn)
+
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.learn.train import train, train_config
@@ -57,4 +70,31 @@ def run(args: argparse.Namespace) -> int:
     result = train(args.kind, cfg, out=args.out, data=args.data, val_data=args.val, on_the_fly=args.on_the_fly,
                    progress=not args.no_progress, stop_after_epochs=args.stop_after)
     print(f"{result.epochs_done} epochs; best validation loss {result.best_val_loss:.5f}; run in {result.out}")
+    return 0
+
+
+def run_precise_bn(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rgbde.errors import InputError
+    from rgbde.learn import registry
+    from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
+    from rgbde.learn.shards import open_dataset
+    from rgbde.learn.train import ArrayDataset, TrainConfig, _split
+    from rgbde.learn.weights import load_weights, save_weights
+
+    model, meta = load_weights(args.weights, kind=args.kind)
+    source = open_dataset(args.data, kind=args.kind)
+    size = int(source.config.get("input_size", -1))
+    if size != int(meta["input_size"]):
+        raise InputError(args.data, f"holds {size}x{size} samples; the weights take {meta['input_size']}x"
+                                    f"{meta['input_size']}")
+    spec = registry.kind_spec(args.kind)
+    train_idx, _ = _split(len(source), TrainConfig.val_fraction, spec.samples_per_background)
+    dataset = ArrayDataset(source, np.asarray(train_idx), spec.input_keys)
+    seen = recompute_bn_stats(model, subset_batches(dataset, args.samples, 64, args.seed, 0))
+    meta = dict(meta)
+    meta["precise_bn"] = {"samples": seen, "data": args.data.name, "seed": args.seed}
+    save_weights(args.out, model.eval(), meta)
+    print(f"wrote {args.out}: batch-norm statistics of {seen} training samples of {args.data}")
     return 0

@@ -35,6 +35,7 @@ from rgbde.errors import InputError
 from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
 from rgbde.learn.augment import mirror_batch, mirror_flags
+from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ class TrainConfig:
     log_every_steps: int = 50
     init_weights: str = ""  # warm start: a weights file of this kind and input size ("" = fresh init)
     mirror_prob: float = 0.0  # left-right mirror augmentation (rgbde.learn.augment), per training sample
+    precise_bn_samples: int = 2048  # recompute BN statistics on this many training samples per epoch (0: off)
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "lr_step_epochs"):
@@ -71,6 +73,10 @@ class TrainConfig:
         if not 0.0 <= self.val_fraction < 1.0:
             raise InputError("val_fraction", f"must lie in [0, 1), got {self.val_fraction}")
 
+
+#: Values of config keys added after a run was started: a stored run without
+#: them ran with these (so it resumes as it began).
+LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0}
 
 #: Config keys a resumed run may change: speed only, or ``epochs`` (the first E
 #: epochs do not depend on how many follow, so a finished run can be extended).
@@ -411,6 +417,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         for key in ("kind", "train_config", "data_config", "world_size"):
             old, new = state["run"][key], run_meta[key]
             if key == "train_config":
+                old = {**LEGACY_KEYS, **old}
                 old, new = ({k: v for k, v in c.items() if k not in RUNTIME_KEYS} for c in (old, new))
             if old != new:
                 raise InputError(out, f"holds a run with a different {key} ({old!r}); use a new --out folder")
@@ -474,6 +481,9 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             import torch.distributed as dist
 
             dist.all_reduce(train_loss)
+        if cfg.precise_bn_samples > 0:
+            recompute_bn_stats(model, subset_batches(train_set, cfg.precise_bn_samples, cfg.batch_size, cfg.seed,
+                                                     epoch), device=device, channels_last=cfg.channels_last)
         seconds = time.perf_counter() - t0
         lr = optimiser.param_groups[0]["lr"]
         scheduler.step()
