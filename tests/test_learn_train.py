@@ -252,3 +252,14 @@ def test_precise_bn_recomputes_the_statistics_of_the_final_weights(data, tmp_pat
     assert fixed_meta["precise_bn"]["samples"] > 0
     assert all(float(m.running_var.min()) > 1e-3 for m in batch_norm_layers(fixed))
     capsys.readouterr()
+
+
+def test_shipped_training_configs_load():
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "configs"
+    files = sorted(folder.glob("*.json"))
+    assert files
+    for f in files:
+        cfg = train_config(f)
+        assert cfg.data_scale == "cpu" and cfg.threads == 1
