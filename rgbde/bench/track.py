@@ -30,7 +30,6 @@ class _InMemory:
     """A sequence's frames and event windows held in memory (the bench times trackers, not disk)."""
 
     def __init__(self, seq):
-        self.seq = seq
         t0 = time.perf_counter()
         self.frames = [tuple(np.asarray(a) for a in seq.frame(i)) for i in range(seq.num_frames)]
         self.io_ms = float(ms_from_s((time.perf_counter() - t0) / max(1, seq.num_frames)))

@@ -61,7 +61,8 @@ def _weights_args(p) -> None:
                    help=f"how the networks run: onnx (ONNX Runtime, the fast path) or torch (eager, the "
                         f"reference); default {DEFAULT_BACKEND}")
     p.add_argument("--threads", type=int, default=None,
-                   help="intra-op threads per network (default: RGBDE_THREADS or min(2, cores))")
+                   help="intra-op threads per network (default: RGBDE_THREADS, else OMP_NUM_THREADS, "
+                        "else min(2, cores))")
 
 
 def _factory(name: str, args):
@@ -164,7 +165,8 @@ def run_track(args: argparse.Namespace) -> int:
 def _track_realtime(args, seq, tracker) -> int:
     from rgbde.geometry import rotation_error_deg, translation_error_m
     from rgbde.io.atomic import atomic_write_path
-    from rgbde.track.stream import replay, replay_fps
+    from rgbde.track.evaluate import source_fps
+    from rgbde.track.stream import replay
 
     report = replay(tracker, seq, realtime=True, speed=args.speed)
     # Poses of every frame: a dropped frame keeps the last pose produced before it.
@@ -179,7 +181,7 @@ def _track_realtime(args, seq, tracker) -> int:
             np.save(f, poses)
     summary = report.summary()
     summary.update({"tracker": args.tracker, "backend": args.backend, "speed": args.speed,
-                    "source_fps": replay_fps(seq)})
+                    "source_fps": source_fps(seq)})
     if seq.T_rgb_obj is not None:
         gt = seq.T_rgb_obj[report.frame_index]
         summary["mean_trans_err_mm"] = float(mm_from_m(np.mean([translation_error_m(a, b)

@@ -481,10 +481,10 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             import torch.distributed as dist
 
             dist.all_reduce(train_loss)
+        seconds = time.perf_counter() - t0  # the training pass alone: what samples/s reports
         if cfg.precise_bn_samples > 0:
             recompute_bn_stats(model, subset_batches(train_set, cfg.precise_bn_samples, cfg.batch_size, cfg.seed,
                                                      epoch), device=device, channels_last=cfg.channels_last)
-        seconds = time.perf_counter() - t0
         lr = optimiser.param_groups[0]["lr"]
         scheduler.step()
         val_loss, t_mm, r_deg = _evaluate(model, val_loader, spec, device, cfg.channels_last, dist_)

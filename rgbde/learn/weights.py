@@ -121,6 +121,17 @@ def read_metadata(path: str | os.PathLike) -> dict:
     return doc
 
 
+def checked_metadata(path: str | os.PathLike, *, kind: str | None = None, input_size: int | None = None) -> dict:
+    """A weights file's metadata; a file for another kind or input size than the caller's is an ``InputError``."""
+    meta = read_metadata(path)
+    if kind is not None and meta["kind"] != kind:
+        raise InputError(path, f"weights are for the {meta['kind']} net, not the {kind} net")
+    if input_size is not None and int(meta["input_size"]) != int(input_size):
+        raise InputError(path, f"weights were trained for {meta['input_size']}x{meta['input_size']} inputs; "
+                               f"got {input_size}x{input_size}")
+    return meta
+
+
 def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size: int | None = None):
     """``(model, meta)``: the network rebuilt from a weights file, in eval mode, float32.
 
@@ -130,12 +141,7 @@ def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size
     import torch
     from safetensors.torch import load_file
 
-    meta = read_metadata(path)
-    if kind is not None and meta["kind"] != kind:
-        raise InputError(path, f"weights are for the {meta['kind']} net, not the {kind} net")
-    if input_size is not None and int(meta["input_size"]) != int(input_size):
-        raise InputError(path, f"weights were trained for {meta['input_size']}x{meta['input_size']} inputs; "
-                               f"got {input_size}x{input_size}")
+    meta = checked_metadata(path, kind=kind, input_size=input_size)
     model = registry.make_network(meta["kind"], meta["input_size"])
     state = load_file(str(path))
     expected = model.state_dict()

@@ -166,11 +166,13 @@ class OnnxNet:
 
 def load_net(weights: str | os.PathLike, kind: str, *, backend: str = DEFAULT_BACKEND, threads: int | None = None):
     """``(net, meta)`` for a weights file of ``kind`` on ``backend`` (``torch`` or ``onnx``)."""
-    from rgbde.learn.weights import load_weights
+    from rgbde.learn.weights import checked_metadata, load_weights
 
     if backend not in BACKENDS:
         raise InputError("backend", f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
-    model, meta = load_weights(weights, kind=kind)
     if backend == "torch":
+        model, meta = load_weights(weights, kind=kind)
         return TorchNet(model, threads=threads), meta
+    # The ONNX model is exported once per file (cached); later trackers only read the metadata.
+    meta = checked_metadata(weights, kind=kind)
     return OnnxNet(weights, threads=threads), meta

@@ -282,9 +282,3 @@ def _replay_realtime(stream, seq, frames, t_frames, edges, speed, T_start):
     if error:
         raise error[0]
     return idx, poses, lat, dropped
-
-
-def replay_fps(seq) -> float:
-    """The recorded frame rate [Hz] (median interval)."""
-    t = np.asarray(seq.frame_t_us, dtype=np.float64)
-    return float(US_PER_S / np.median(np.diff(t))) if len(t) > 1 else 0.0
