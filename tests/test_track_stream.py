@@ -149,3 +149,16 @@ def test_track_realtime_cli(seq_path, tmp_path, capsys):
     assert summary["frames"] == 10 and summary["tracked"] + summary["dropped"] == 10
     assert summary["peak_rss_mb"] > 0 and summary["latency_p50_ms"] > 0
     assert np.load(out).shape == (10, 4, 4)
+
+
+def test_thread_count_follows_the_environment(monkeypatch):
+    from rgbde.track.backends import default_threads
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    monkeypatch.delenv("RGBDE_THREADS", raising=False)
+    assert default_threads() == 1
+    monkeypatch.setenv("RGBDE_THREADS", "3")
+    assert default_threads() == 3  # ours first
+    monkeypatch.delenv("RGBDE_THREADS")
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert 1 <= default_threads() <= 2
