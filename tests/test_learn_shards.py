@@ -112,6 +112,35 @@ def test_mismatched_and_missing_shards_are_clear_errors(reference, tmp_path):
         shards.validate_shard(reference / "event-00000-of-00002.shard", expect={"seed": 99})
 
 
+def test_several_folders_train_as_one_dataset(reference, tmp_path):
+    other = tmp_path / "other"
+    _write(other, n=4, seed=7)
+    both = shards.open_datasets([reference, other])
+    a, b = shards.open_dataset(reference), shards.open_dataset(other)
+    assert len(both) == len(a) + len(b) == 10
+    for i in range(10):
+        want = a.get(i) if i < len(a) else b.get(i - len(a))
+        np.testing.assert_array_equal(both.get(i)["spikes"], want["spikes"])
+        np.testing.assert_array_equal(both.get(i)["label"], want["label"])
+    assert both.stats["spikes"]["max_abs"] == max(a.stats["spikes"]["max_abs"], b.stats["spikes"]["max_abs"])
+    assert len(shards.open_datasets([reference])) == 6
+
+
+def test_folders_that_cannot_train_together_are_clear_errors(reference, tmp_path):
+    copy = tmp_path / "copy"
+    _write(copy)  # the same seed and size as the reference: the same samples
+    with pytest.raises(InputError, match="used twice"):
+        shards.open_datasets([reference, copy])
+    wide = tmp_path / "wide"
+    shards.write_dataset(wide, "event", es.EventDataConfig(input_size=32, max_renders=8), n=2, seed=8,
+                         num_shards=1, progress=False)
+    with pytest.raises(InputError, match="configuration differs") as err:
+        shards.open_datasets([reference, wide])
+    assert str(wide) in str(err.value)
+    with pytest.raises(InputError, match="no dataset"):
+        shards.open_datasets([])
+
+
 def test_shard_ranges_cover_everything():
     for n, m in ((10, 3), (7, 7), (100, 8)):
         ranges = [shards.shard_range(n, k, m) for k in range(m)]

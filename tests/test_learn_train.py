@@ -72,6 +72,17 @@ def test_two_epochs_equal_one_plus_resume_plus_one(data, tmp_path):
         torch.testing.assert_close(_state(tmp_path / "c")["model"][k], v, atol=1e-6, rtol=0)
 
 
+def test_training_on_two_folders_sees_both(data, tmp_path):
+    (tmp_path / "second").mkdir()
+    second = synthetic_dataset(tmp_path / "second", n=40, seed=1)
+    res = train("event", tiny_config(epochs=1, val_fraction=0.25), out=tmp_path / "run", data=[data, second],
+                progress=False)
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["data"] == [str(data.resolve()), str(second.resolve())]
+    # 88 samples; the last 20 (whole background groups of 10) are held out, all from the second folder.
+    assert run["train_samples"] == 68 and res.epochs_done == 1
+
+
 def test_resume_refuses_another_config(data, tmp_path):
     train("event", tiny_config(epochs=1), out=tmp_path, data=data, progress=False)
     with pytest.raises(InputError, match="different"):

@@ -82,6 +82,7 @@ def test_validate_reports_the_keys_and_zero_delta(weights):
 
     path, _ = weights
     r = validate("event", samples=4, seed=1, weights=path, progress=False)
+    assert set(r["per_axis"]) == {"tx", "ty", "tz", "rx", "ry", "rz"}
     for key in ("trans_err_mm", "rot_err_deg", "zero_trans_err_mm", "zero_rot_err_deg"):
         assert np.isfinite(r[key]) and r[key] >= 0
     # zero-delta errors are the mean true magnitudes, below the sampling maxima

@@ -10,7 +10,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("kind", choices=["event", "frame"], help="which network")
     p.add_argument("--config", default="paper",
                    help="paper, cpu, or a JSON file {\"base\": \"cpu\", \"epochs\": 4, ...} (unknown keys are errors)")
-    p.add_argument("--data", type=Path, help="dataset folder from `rgbde dataset`")
+    p.add_argument("--data", type=Path, action="append",
+                   help="dataset folder from `rgbde dataset`; repeat to train on several (same data config, "
+                        "e.g. fresh rounds of fine-tuning data)")
     p.add_argument("--val", type=Path, help="validation dataset folder (default: hold out part of --data)")
     p.add_argument("--on-the-fly", type=int, metavar="N",
                    help="no dataset on disk: generate N training samples inside the DataLoader workers")

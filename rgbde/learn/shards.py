@@ -341,3 +341,41 @@ def open_dataset(folder: str | os.PathLike, *, kind: str | None = None, check_ha
         offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         stats=stats,
     )
+
+
+def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False) -> ShardedData:
+    """Several dataset folders as one (``rgbde train --data D1 --data D2 ...``).
+
+    Each folder is opened with ``open_dataset``; all must hold the same kind and
+    data configuration, and no two may be the same dataset (same seed and size:
+    its samples would be counted twice). Samples are numbered folder after
+    folder, in the order given; ``seed`` and ``n_total`` are the first folder's,
+    ``stats`` the largest over all.
+    """
+    folders = [Path(f) for f in ([folders] if isinstance(folders, (str, os.PathLike)) else folders)]
+    if not folders:
+        raise InputError("--data", "no dataset folder given")
+    parts = [open_dataset(f, kind=kind, check_hash=check_hash) for f in folders]
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    seen: dict[tuple, Path] = {}
+    for f, d in zip(folders, parts):
+        if d.kind != first.kind:
+            raise InputError(f, f"dataset is of kind {d.kind!r}, {folders[0]} is {first.kind!r}")
+        if d.config != first.config:
+            raise InputError(f, f"data configuration differs from {folders[0]}'s (samples of different "
+                                "input size, ranges or scale cannot be trained together)")
+        key = (d.seed, d.n_total)
+        if key in seen:
+            raise InputError(f, f"same dataset (seed {d.seed}, {d.n_total} samples) as {seen[key]}: "
+                                "its samples would be used twice")
+        seen[key] = f
+    counts = np.concatenate([np.diff(d.offsets) for d in parts])
+    return ShardedData(
+        kind=first.kind, seed=first.seed, n_total=first.n_total, config=first.config,
+        inputs={k: [a for d in parts for a in d.inputs[k]] for k in first.inputs},
+        labels=[a for d in parts for a in d.labels],
+        offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        stats={k: {"max_abs": max(d.stats[k]["max_abs"] for d in parts)} for k in first.stats},
+    )

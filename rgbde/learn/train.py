@@ -326,7 +326,8 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     """Train ``kind`` with ``cfg``; files go to ``out``; continues a run found there.
 
     Args:
-        data: dataset folder (``rgbde dataset``) or None with ``on_the_fly``.
+        data: dataset folder (``rgbde dataset``), a list of such folders
+            trained as one (``shards.open_datasets``), or None with ``on_the_fly``.
         val_data: validation folder; None holds out ``cfg.val_fraction`` of ``data``.
         on_the_fly: instead of ``data``, generate this many training samples
             (seed ``cfg.seed``) inside the DataLoader workers, every epoch anew
@@ -338,7 +339,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     from torch.utils.data import DataLoader
 
     from rgbde.learn import weights as weights_mod
-    from rgbde.learn.shards import open_dataset
+    from rgbde.learn.shards import open_dataset, open_datasets
 
     spec = registry.kind_spec(kind)
     dist_ = dist_ or init_distributed()
@@ -360,8 +361,9 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     else:
         if data is None:
             raise InputError("--data", "give a dataset folder or --on-the-fly N")
-        source = open_dataset(data, kind=kind)
-        _check_data_config(source.config, data_cfg, data)
+        data = [data] if isinstance(data, (str, os.PathLike)) else list(data)
+        source = open_datasets(data, kind=kind)
+        _check_data_config(source.config, data_cfg, data[0])
         stats = source.stats
         if val_data is not None:
             val_source = open_dataset(val_data, kind=kind)
@@ -406,9 +408,9 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     # ---- resume
     run_meta = {"kind": kind, "train_config": dataclasses.asdict(cfg),
                 "data_config": registry.config_to_dict(data_cfg),
-                "data": None if data is None else str(Path(data).resolve()),
+                "data": None if data is None else [str(Path(d).resolve()) for d in data],
                 "val_data": None if val_data is None else str(Path(val_data).resolve()),
-                "on_the_fly": on_the_fly, "world_size": dist_.world}
+                "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_idx))}
     rows: list[dict] = []
     start_epoch, best = 0, math.inf
     last = out / "last.pt"

@@ -5,7 +5,11 @@ stored in the weights (so the check sees exactly the training distribution,
 never the training samples: those come from the dataset's own seed). Reported:
 mean translation error [mm] and rotation error [deg] of the predicted deltas,
 beside those of the zero-delta predictor (predicting "no motion"), whose
-errors are the mean magnitudes of the true deltas.
+errors are the mean magnitudes of the true deltas. Per axis (``per_axis``):
+the RMS error of each delta component (translation in mm, rotation-vector
+component in degrees) beside the RMS of the true component, which shows which
+degrees of freedom a net has learned (from events alone, depth and the two
+out-of-plane rotations are the hard ones).
 """
 
 from __future__ import annotations
@@ -17,13 +21,38 @@ import numpy as np
 from rgbde.learn import registry
 
 
+AXES = ("tx", "ty", "tz", "rx", "ry", "rz")
+
+
+def delta_components(label: np.ndarray, spec) -> np.ndarray:
+    """Normalised deltas (N, 6) -> components in people's units (N, 6): mm, mm, mm, deg, deg, deg."""
+    from rgbde.geometry.conventions import deg_from_rad, mm_from_m
+
+    label = np.asarray(label, dtype=np.float64)
+    return np.concatenate([mm_from_m(label[:, :3] * spec.trans_range_m),
+                           deg_from_rad(label[:, 3:] * spec.rot_range_rad)], axis=1)
+
+
+def per_axis_errors(pred: np.ndarray, label: np.ndarray, spec) -> dict:
+    """``{axis: {"rmse": .., "zero_rmse": .., "corr": ..}}`` for the six delta components (mm / deg)."""
+    p, g = delta_components(pred, spec), delta_components(label, spec)
+    out = {}
+    for j, name in enumerate(AXES):
+        corr = np.corrcoef(p[:, j], g[:, j])[0, 1] if len(g) > 1 and p[:, j].std() > 0 else 0.0
+        out[name] = {"rmse": float(np.sqrt(np.mean((p[:, j] - g[:, j]) ** 2))),
+                     "zero_rmse": float(np.sqrt(np.mean(g[:, j] ** 2))),
+                     "corr": float(corr)}
+    return out
+
+
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
-             batch_size: int = 32, progress: bool = True) -> dict:
+             batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None) -> dict:
     """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
 
     Returns a dict with ``trans_err_mm``, ``rot_err_deg``, ``zero_trans_err_mm``,
-    ``zero_rot_err_deg`` (means over the samples), medians, ``samples``,
-    ``seed``, ``kind`` and ``weights``.
+    ``zero_rot_err_deg`` (means over the samples), medians, ``per_axis``
+    (``per_axis_errors``), ``samples``, ``seed``, ``kind`` and ``weights``.
+    ``plot``: also write a PNG of predicted vs true delta, one panel per axis.
     """
     import torch
     from tqdm import tqdm
@@ -57,6 +86,11 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     pred, label = np.concatenate(preds), np.concatenate(labels)
     t_mm, r_deg = delta_errors(pred, label, spec.trans_range_m, spec.rot_range_rad)
     z_mm, z_deg = delta_errors(np.zeros_like(label), label, spec.trans_range_m, spec.rot_range_rad)
+    if plot is not None:
+        from rgbde.viz.plots import delta_scatter_plot
+
+        delta_scatter_plot(delta_components(pred, spec), delta_components(label, spec), plot,
+                           title=f"{kind} net on {len(label)} fresh samples (seed {seed})")
     return {
         "kind": kind,
         "weights": str(path),
@@ -70,4 +104,5 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         "median_rot_err_deg": float(np.median(r_deg)),
         "trans_reduction": float(1.0 - t_mm.mean() / z_mm.mean()),
         "rot_reduction": float(1.0 - r_deg.mean() / z_deg.mean()),
+        "per_axis": per_axis_errors(pred, label, spec),
     }

@@ -1,0 +1,36 @@
+"""Per-axis errors of ``rgbde validate``: units and known cases; the predicted-vs-true plot."""
+
+import numpy as np
+import pytest
+
+from rgbde.learn import registry
+from rgbde.learn.validate import AXES, delta_components, per_axis_errors
+
+
+def test_components_are_in_mm_and_degrees():
+    spec = registry.kind_spec("frame")  # 2 cm, 20 deg
+    label = np.array([[0.5, -1.0, 0.0, 0.25, 0.0, -0.5]])
+    np.testing.assert_allclose(delta_components(label, spec), [[10.0, -20.0, 0.0, 5.0, 0.0, -10.0]])
+
+
+def test_per_axis_errors_of_perfect_zero_and_biased_predictors():
+    spec = registry.kind_spec("event")
+    label = np.random.default_rng(0).uniform(-1, 1, (200, 6))
+    perfect = per_axis_errors(label, label, spec)
+    zero = per_axis_errors(np.zeros_like(label), label, spec)
+    assert list(perfect) == list(AXES)
+    for a in AXES:
+        assert perfect[a]["rmse"] == pytest.approx(0.0, abs=1e-9) and perfect[a]["corr"] == pytest.approx(1.0)
+        assert zero[a]["rmse"] == pytest.approx(zero[a]["zero_rmse"]) and zero[a]["corr"] == 0.0
+    biased = label.copy()
+    biased[:, 2] += 0.1  # tz off by 0.1 of 4 cm = 4 mm, the other axes exact
+    got = per_axis_errors(biased, label, spec)
+    assert got["tz"]["rmse"] == pytest.approx(4.0) and got["tx"]["rmse"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_delta_scatter_plot_writes_a_png(tmp_path):
+    from rgbde.viz.plots import delta_scatter_plot
+
+    true = np.random.default_rng(1).normal(size=(50, 6))
+    path = delta_scatter_plot(true * 0.5, true, tmp_path / "deltas.png", title="test")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
