@@ -128,7 +128,9 @@ def test_several_folders_train_as_one_dataset(reference, tmp_path):
 
 def test_folders_that_cannot_train_together_are_clear_errors(reference, tmp_path):
     copy = tmp_path / "copy"
-    _write(copy)  # the same seed and size as the reference: the same samples
+    _write(copy, n=4)  # the reference's seed, fewer samples: its first four samples again
+    np.testing.assert_array_equal(shards.open_dataset(copy).get(0)["spikes"],
+                                  shards.open_dataset(reference).get(0)["spikes"])
     with pytest.raises(InputError, match="used twice"):
         shards.open_datasets([reference, copy])
     wide = tmp_path / "wide"

@@ -347,8 +347,8 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
     """Several dataset folders as one (``rgbde train --data D1 --data D2 ...``).
 
     Each folder is opened with ``open_dataset``; all must hold the same kind and
-    data configuration, and no two may be the same dataset (same seed and size:
-    its samples would be counted twice). Samples are numbered folder after
+    data configuration, and no two may share a seed (sample ``i`` is a function
+    of the seed and ``i``: they would share samples). Samples are numbered folder after
     folder, in the order given; ``seed`` and ``n_total`` are the first folder's,
     ``stats`` the largest over all.
     """
@@ -359,18 +359,19 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
     if len(parts) == 1:
         return parts[0]
     first = parts[0]
-    seen: dict[tuple, Path] = {}
+    seen: dict[int, Path] = {}
     for f, d in zip(folders, parts):
         if d.kind != first.kind:
             raise InputError(f, f"dataset is of kind {d.kind!r}, {folders[0]} is {first.kind!r}")
         if d.config != first.config:
             raise InputError(f, f"data configuration differs from {folders[0]}'s (samples of different "
                                 "input size, ranges or scale cannot be trained together)")
-        key = (d.seed, d.n_total)
-        if key in seen:
-            raise InputError(f, f"same dataset (seed {d.seed}, {d.n_total} samples) as {seen[key]}: "
-                                "its samples would be used twice")
-        seen[key] = f
+        # Sample i is a function of (kind, config, seed, i): two datasets of one
+        # seed share their first samples whatever their sizes.
+        if d.seed in seen:
+            raise InputError(f, f"same seed {d.seed} as {seen[d.seed]}: their first samples are the same "
+                                "samples and would be used twice")
+        seen[d.seed] = f
     counts = np.concatenate([np.diff(d.offsets) for d in parts])
     return ShardedData(
         kind=first.kind, seed=first.seed, n_total=first.n_total, config=first.config,
