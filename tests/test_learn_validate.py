@@ -32,5 +32,6 @@ def test_delta_scatter_plot_writes_a_png(tmp_path):
     from rgbde.viz.plots import delta_scatter_plot
 
     true = np.random.default_rng(1).normal(size=(50, 6))
-    path = delta_scatter_plot(true * 0.5, true, tmp_path / "deltas.png", title="test")
+    errors = {a: {"rmse": 0.5, "zero_rmse": 1.0} for a in AXES}
+    path = delta_scatter_plot(true * 0.5, true, errors, tmp_path / "deltas.png", title="test")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

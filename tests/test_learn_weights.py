@@ -77,11 +77,12 @@ def test_onnx_matches_pytorch(weights, tmp_path):
     assert result["max_abs_diff"] < 1e-4
 
 
-def test_validate_reports_the_keys_and_zero_delta(weights):
+def test_validate_reports_the_keys_and_zero_delta(weights, tmp_path):
     from rgbde.learn.validate import validate
 
     path, _ = weights
-    r = validate("event", samples=4, seed=1, weights=path, progress=False)
+    r = validate("event", samples=4, seed=1, weights=path, progress=False, plot=tmp_path / "deltas.png")
+    assert (tmp_path / "deltas.png").read_bytes()[:4] == b"\x89PNG"
     assert set(r["per_axis"]) == {"tx", "ty", "tz", "rx", "ry", "rz"}
     for key in ("trans_err_mm", "rot_err_deg", "zero_trans_err_mm", "zero_rot_err_deg"):
         assert np.isfinite(r[key]) and r[key] >= 0

@@ -86,10 +86,11 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     pred, label = np.concatenate(preds), np.concatenate(labels)
     t_mm, r_deg = delta_errors(pred, label, spec.trans_range_m, spec.rot_range_rad)
     z_mm, z_deg = delta_errors(np.zeros_like(label), label, spec.trans_range_m, spec.rot_range_rad)
+    per_axis = per_axis_errors(pred, label, spec)
     if plot is not None:
         from rgbde.viz.plots import delta_scatter_plot
 
-        delta_scatter_plot(delta_components(pred, spec), delta_components(label, spec), plot,
+        delta_scatter_plot(delta_components(pred, spec), delta_components(label, spec), per_axis, plot,
                            title=f"{kind} net on {len(label)} fresh samples (seed {seed})")
     return {
         "kind": kind,
@@ -104,5 +105,5 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         "median_rot_err_deg": float(np.median(r_deg)),
         "trans_reduction": float(1.0 - t_mm.mean() / z_mm.mean()),
         "rot_reduction": float(1.0 - r_deg.mean() / z_deg.mean()),
-        "per_axis": per_axis_errors(pred, label, spec),
+        "per_axis": per_axis,
     }

@@ -87,23 +87,24 @@ def failures_plot(summary: dict, path: str | os.PathLike) -> Path:
     return save_figure(fig, path)
 
 
-def delta_scatter_plot(pred: np.ndarray, true: np.ndarray, path: str | os.PathLike, *, title: str = "") -> Path:
+def delta_scatter_plot(pred: np.ndarray, true: np.ndarray, errors: dict, path: str | os.PathLike, *,
+                       title: str = "") -> Path:
     """Predicted vs true pose delta, one panel per component (N, 6): tx ty tz [mm], rx ry rz [deg].
 
-    A net that learned an axis puts its points on the diagonal; one that did
-    not, on a horizontal band (the zero-delta predictor is the x axis).
+    ``errors``: ``{axis: {"rmse", "zero_rmse"}}`` for the six axes in that
+    order (``rgbde.learn.validate.per_axis_errors``), shown in the titles. A net
+    that learned an axis puts its points on the diagonal; one that did not, on
+    a horizontal band (the zero-delta predictor is the x axis).
     """
     plt = agg_pyplot()
-    names = ("tx [mm]", "ty [mm]", "tz [mm]", "rx [deg]", "ry [deg]", "rz [deg]")
+    units = ("mm", "mm", "mm", "deg", "deg", "deg")
     fig, axes = plt.subplots(2, 3, figsize=(12, 7.5), dpi=100)
-    for j, ax in enumerate(axes.ravel()):
+    for j, (ax, (name, e)) in enumerate(zip(axes.ravel(), errors.items())):
         lim = float(np.abs(true[:, j]).max()) * 1.05 or 1.0
         ax.scatter(true[:, j], pred[:, j], s=4, alpha=0.4)
         ax.plot([-lim, lim], [-lim, lim], color="k", lw=0.8)
-        rmse = float(np.sqrt(np.mean((pred[:, j] - true[:, j]) ** 2)))
-        zero = float(np.sqrt(np.mean(true[:, j] ** 2)))
-        ax.set(xlim=(-lim, lim), ylim=(-lim, lim), xlabel=f"true {names[j]}", ylabel="predicted",
-               title=f"{names[j].split()[0]}: RMSE {rmse:.2f} (zero delta {zero:.2f})")
+        ax.set(xlim=(-lim, lim), ylim=(-lim, lim), xlabel=f"true {name} [{units[j]}]", ylabel="predicted",
+               title=f"{name}: RMSE {e['rmse']:.2f} (zero delta {e['zero_rmse']:.2f})")
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
     if title:
