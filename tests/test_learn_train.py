@@ -83,6 +83,21 @@ def test_training_on_two_folders_sees_both(data, tmp_path):
     assert run["train_samples"] == 68 and res.epochs_done == 1
 
 
+def test_resume_refuses_other_data_but_not_a_moved_folder(data, tmp_path):
+    (tmp_path / "second").mkdir()
+    second = synthetic_dataset(tmp_path / "second", n=40, seed=1)
+    cfg = tiny_config(epochs=2, val_fraction=0.25)
+    train("event", cfg, out=tmp_path / "run", data=[data, second], progress=False, stop_after_epochs=1)
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["datasets"] == [{"seed": 0, "n_total": 48, "samples": 48}, {"seed": 1, "n_total": 40, "samples": 40}]
+    for other in ([second, data], [data], [second]):
+        with pytest.raises(InputError, match="other data"):
+            train("event", cfg, out=tmp_path / "run", data=other, progress=False)
+    # The same samples from a moved folder continue the run.
+    moved = second.rename(tmp_path / "moved")
+    assert train("event", cfg, out=tmp_path / "run", data=[data, moved], progress=False).epochs_done == 2
+
+
 def test_resume_refuses_another_config(data, tmp_path):
     train("event", tiny_config(epochs=1), out=tmp_path, data=data, progress=False)
     with pytest.raises(InputError, match="different"):

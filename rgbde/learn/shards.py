@@ -280,6 +280,9 @@ class ShardedData:
     labels: list[np.ndarray]
     offsets: np.ndarray  # (num_shards + 1,) first global index of each shard
     stats: dict
+    #: What the samples are, folder by folder: ``({"seed", "n_total", "samples"}, ...)``;
+    #: a resumed run compares it (folders may move, their samples may not change).
+    parts: tuple = ()
 
     def __len__(self) -> int:
         return int(self.offsets[-1])
@@ -340,6 +343,7 @@ def open_dataset(folder: str | os.PathLike, *, kind: str | None = None, check_ha
         labels=[a["label"] for a in arrays],
         offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         stats=stats,
+        parts=({"seed": int(first["seed"]), "n_total": int(first["n_total"]), "samples": int(sum(counts))},),
     )
 
 
@@ -379,4 +383,5 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
         labels=[a for d in parts for a in d.labels],
         offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         stats={k: {"max_abs": max(d.stats[k]["max_abs"] for d in parts)} for k in first.stats},
+        parts=tuple(p for d in parts for p in d.parts),
     )

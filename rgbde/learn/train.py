@@ -410,7 +410,8 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                 "data_config": registry.config_to_dict(data_cfg),
                 "data": None if data is None else [str(Path(d).resolve()) for d in data],
                 "val_data": None if val_data is None else str(Path(val_data).resolve()),
-                "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_idx))}
+                "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_idx)),
+                "datasets": None if data is None else list(source.parts)}
     rows: list[dict] = []
     start_epoch, best = 0, math.inf
     last = out / "last.pt"
@@ -423,6 +424,15 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                 old, new = ({k: v for k, v in c.items() if k not in RUNTIME_KEYS} for c in (old, new))
             if old != new:
                 raise InputError(out, f"holds a run with a different {key} ({old!r}); use a new --out folder")
+        # The samples themselves (seed, size, count per folder, in order): another
+        # --data list would renumber them and the run would not continue exactly.
+        # Checkpoints written before this record existed carry no "datasets".
+        old_sets = state["run"].get("datasets")
+        if (old_sets is not None and old_sets != run_meta["datasets"]) \
+                or state["run"].get("on_the_fly") != on_the_fly:
+            raise InputError(out, f"holds a run trained on other data (datasets {old_sets!r}, on the fly "
+                                  f"{state['run'].get('on_the_fly')!r}; now {run_meta['datasets']!r}, "
+                                  f"{on_the_fly!r}); give the same data or a new --out folder")
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimiser"])
         scheduler.load_state_dict(state["scheduler"])
