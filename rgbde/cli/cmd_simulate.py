@@ -38,6 +38,9 @@ def register(sub) -> None:
                        help="RGB exposure for motion blur [s] (0 = none)")
         q.add_argument("--ideal-depth", action="store_true",
                        help="perfect depth instead of the Kinect-like model (bias, noise, holes, mm steps)")
+        q.add_argument("--uncalibrated-depth", action="store_true",
+                       help="keep the Kinect-like model's depth bias (by default it is removed by the "
+                            "correction a depth calibration of the sensor finds, as for a calibrated rig)")
         q.add_argument("--background-sway", type=float, default=0.0, metavar="PX_PER_S",
                        help="sway the background horizontally (sinusoid, 2 s period) with this peak speed in "
                             "event-camera pixels per second: clutter that fires events (default 0: static)")
@@ -55,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
         seconds=args.seconds, seed=args.seed, fps=args.fps, motion=args.motion, max_speed_m_s=args.max_speed,
         max_angular_speed_deg_s=args.max_angular_speed, contrast_threshold=args.contrast,
         noise=not args.no_noise, rgb_scale=args.rgb_scale, exposure_s=args.exposure,
-        kinect_depth=not args.ideal_depth, background_sway_px_s=args.background_sway,
+        kinect_depth=not args.ideal_depth, depth_calibrated=not args.uncalibrated_depth,
+        background_sway_px_s=args.background_sway,
     )
     trajectory = None if args.trajectory == "random" else load_trajectory(args.trajectory)
     out = Path(args.out)

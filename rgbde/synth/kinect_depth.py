@@ -11,10 +11,17 @@ Applied to a perfect rendered depth map (metres, 0 = empty):
 * holes at depth discontinuities (mixed pixels that time-of-flight sensors
   drop) and a few random dropouts;
 * quantisation to whole millimetres, as the sensor reports.
+
+``calibrated_correction`` calibrates this sensor as the paper calibrates its
+Kinect (section 3.2, ``rgbde calibrate depth``): a board at known poses, the
+error ``measured - predicted`` at its corners fitted by a degree-2 polynomial of
+the measured depth. A simulated *calibrated* rig applies that correction to
+every depth map, as ``rgbde convert`` applies a real rig's correction.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,3 +64,49 @@ class KinectDepthModel:
         out = np.rint(out / self.quantum_m) * self.quantum_m
         out[~valid | drop] = 0.0
         return out.astype(np.float32)
+
+
+#: Depths [m] the simulated calibration's board views cover: the objects' range
+#: (0.45-0.8 m) and the backgrounds' (1.2 m) with a margin.
+CALIBRATION_RANGE_M = (0.3, 1.6)
+
+
+@functools.lru_cache(maxsize=8)
+def calibrated_correction(model: KinectDepthModel = KinectDepthModel(), *, views: int = 40, seed: int = 0):
+    """The ``rgbde.calib.DepthCorrection`` a depth calibration of this sensor finds.
+
+    Simulates the paper's procedure with known truth: ``views`` planar board
+    views (a 9 x 6 corner grid of 0.054 m squares; distances uniform over
+    ``CALIBRATION_RANGE_M``, tilts up to 30 deg) seen by a 320 x 288 depth
+    camera; each view's true depth map (the plane, analytically) goes through
+    ``model.apply``; the corners' measured depths (bilinear, as
+    ``calibrate_depth`` samples them) against their true depths are fitted by
+    ``rgbde.calib.fit_depth_correction`` (degree 2, outliers rejected).
+    Deterministic in ``seed``; cached (the model is a frozen dataclass).
+    """
+    from rgbde.calib.depth_correction import CornerDepths, fit_depth_correction, sample_depth
+    from rgbde.geometry import matrix_from_rotvec
+
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xD3C]))
+    width, height, f = 320, 288, 250.0
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    uu, vv = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    rays = np.stack([(uu - cx) / f, (vv - cy) / f, np.ones_like(uu)], axis=-1)  # (H, W, 3), z = 1
+    gx, gy = np.meshgrid((np.arange(9) - 4.0) * 0.054, (np.arange(6) - 2.5) * 0.054)
+    corners_board = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)  # (54, 3) [m]
+    parts = []
+    for view in range(int(views)):
+        distance = rng.uniform(*CALIBRATION_RANGE_M)
+        axis = rng.normal(size=3) * np.array([1.0, 1.0, 0.3])
+        R = matrix_from_rotvec(axis / np.linalg.norm(axis) * np.radians(rng.uniform(0.0, 30.0)))
+        t = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), distance])
+        normal = R[:, 2]
+        # Plane n . X = n . t along each ray X = z * ray: z = (n . t) / (n . ray).
+        true_depth = (normal @ t) / (rays @ normal)
+        measured = model.apply(true_depth, rng)
+        corners = corners_board @ R.T + t  # (54, 3) in the camera
+        px = np.stack([f * corners[:, 0] / corners[:, 2] + cx, f * corners[:, 1] / corners[:, 2] + cy], axis=1)
+        z_meas = sample_depth(measured, px)
+        ok = np.isfinite(z_meas)
+        parts.append(CornerDepths(corners[ok, 2], z_meas[ok], np.full(int(ok.sum()), view)))
+    return fit_depth_correction(CornerDepths.concat(parts), degree=2)

@@ -10,7 +10,10 @@ events everywhere and the render times also bound its motion to half a pixel. RG
 rendered at the frame rate; the event camera's view is rendered often enough
 that the object moves at most half a pixel between renders (ESIM's flow rule,
 ``motion_sample_times``) and turned into events by ``rgbde.events.simulator``,
-with the paper's DAVIS noise added.
+with the paper's DAVIS noise added. Depth is ideal or, with ``kinect_depth``,
+goes through the Kinect-like sensor model and then (``depth_calibrated``, the
+default) the correction a depth calibration of that sensor finds, as a calibrated
+rig's recordings are converted.
 Everything is streamed into an HDF5 sequence (bounded memory) and is
 deterministic by seed.
 """
@@ -28,7 +31,7 @@ from rgbde.assets import background_photo, background_photos, default_object
 from rgbde.geometry import compose
 from rgbde.geometry.conventions import US_PER_S, s_from_us
 from rgbde.rig import Rig, default_rig
-from rgbde.synth.kinect_depth import KinectDepthModel
+from rgbde.synth.kinect_depth import KinectDepthModel, calibrated_correction
 from rgbde.synth.trajectory import motion_trajectory, random_trajectory
 
 
@@ -51,6 +54,10 @@ class SequenceConfig:
     exposure_s: float = 0.0  # RGB motion blur: sub-frame renders averaged over this exposure
     blur_subframes: int = 5
     kinect_depth: bool = False  # bias, distance-dependent noise, holes at edges, mm quantisation
+    # With kinect_depth: remove the bias a depth calibration of the sensor finds
+    # (paper section 3.2; rgbde.synth.kinect_depth.calibrated_correction), as a
+    # calibrated rig's conversion does. False keeps an uncalibrated sensor's bias.
+    depth_calibrated: bool = True
     background_sway_px_s: float = 0.0  # peak speed of a swaying background [event-camera px/s]; 0 = static
     background_sway_period_s: float = 2.0  # period of the sway (horizontal, sinusoidal) [s]
 
@@ -154,6 +161,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         max_angular_speed_deg_s=config.max_angular_speed_deg_s,
     )
     depth_model = KinectDepthModel() if config.kinect_depth else None
+    correction = calibrated_correction(depth_model) if depth_model is not None and config.depth_calibrated else None
     depth_rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(3)[2])
     photo_name = background_photos()[rng.integers(len(background_photos()))]
     photo = background_photo(photo_name)
@@ -202,6 +210,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         "background_photo": photo_name,
         "sync_offset_frames": 0,
         "motion": config.motion,
+        "depth_correction": None if correction is None else correction.to_dict(),
     }
     with H5SequenceWriter(path, rgb_camera=rgb_camera, event_camera=ev_cam, T_event_rgb=rig.T_event_rgb,
                           meta=meta, overwrite=overwrite) as writer:
@@ -214,6 +223,8 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
             if config.exposure_s > 0 and config.blur_subframes > 1:
                 rgb = _blurred_rgb(renderer, obj.mesh, trajectory, rgb_camera, t, config, background_at)
             depth = frame.depth if depth_model is None else depth_model.apply(frame.depth, depth_rng)
+            if correction is not None:
+                depth = correction.apply(depth)
             if i == 0:
                 sim.reset(intensity(t), t)
             else:
