@@ -41,6 +41,19 @@ def test_simulate_then_inspect_json(tmp_path, capsys):
     assert (tmp_path / "panel.png").stat().st_size > 10_000
 
 
+def test_simulate_depth_flags_reach_the_sequence(tmp_path, capsys):
+    from rgbde.io import load_sequence
+
+    found = {}
+    for flag in ("", "--uncalibrated-depth", "--ideal-depth"):
+        seq = tmp_path / f"s{flag}.h5"
+        args = ["simulate", "sequence", "--seconds", "0.05", "--rgb-scale", "0.25", "--no-noise", "--out", str(seq)]
+        assert main(args + ([flag] if flag else [])) == 0
+        with load_sequence(seq) as s:
+            found[flag] = (s.meta["config"]["kinect_depth"], s.meta["depth_correction"] is not None)
+    assert found == {"": (True, True), "--uncalibrated-depth": (True, False), "--ideal-depth": (False, False)}
+
+
 def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert main(["inspect", str(tmp_path / "nope.h5")]) == 2
     err = capsys.readouterr().err

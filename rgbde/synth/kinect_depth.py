@@ -80,7 +80,8 @@ def calibrated_correction(model: KinectDepthModel = KinectDepthModel(), *, views
     ``CALIBRATION_RANGE_M``, tilts up to 30 deg) seen by a 320 x 288 depth
     camera; each view's true depth map (the plane, analytically) goes through
     ``model.apply``; the corners' measured depths (bilinear, as
-    ``calibrate_depth`` samples them) against their true depths are fitted by
+    ``calibrate_depth`` samples them; corners outside the image or on a hole
+    are left out, as there) against their true depths are fitted by
     ``rgbde.calib.fit_depth_correction`` (degree 2, outliers rejected).
     Deterministic in ``seed``; cached (the model is a frozen dataclass).
     """
