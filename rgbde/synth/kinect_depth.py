@@ -4,7 +4,7 @@ Applied to a perfect rendered depth map (metres, 0 = empty):
 
 * a distance-dependent bias ``b(z) = bias_a z + bias_b z^2`` (the paper measured
   a mean error of about 8.5 mm that grows with distance: its calibration fits a
-  degree-2 polynomial to undo it); defaults give 4.7 mm at 0.6 m, 9.7 mm at 1 m;
+  degree-2 polynomial to undo it); defaults give 4.8 mm at 0.6 m, 9.7 mm at 1 m;
 * Gaussian noise whose standard deviation grows with distance,
   ``sigma(z) = sigma_0 + sigma_2 (z - 0.4)^2`` (the shape of Nguyen et al.'s
   axial noise model for Kinect sensors);
