@@ -86,13 +86,11 @@ def calibrated_correction(model: KinectDepthModel = KinectDepthModel(), *, views
     Deterministic in ``seed``; cached (the model is a frozen dataclass).
     """
     from rgbde.calib.depth_correction import CornerDepths, fit_depth_correction, sample_depth
-    from rgbde.geometry import matrix_from_rotvec
+    from rgbde.geometry import CameraModel, matrix_from_rotvec
 
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xD3C]))
-    width, height, f = 320, 288, 250.0
-    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
-    uu, vv = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    rays = np.stack([(uu - cx) / f, (vv - cy) / f, np.ones_like(uu)], axis=-1)  # (H, W, 3), z = 1
+    camera = CameraModel(width=320, height=288, fx=250.0, fy=250.0, cx=159.5, cy=143.5)
+    rays = camera.unproject(camera.pixel_grid(), np.ones((camera.height, camera.width)))  # (H, W, 3), z = 1
     gx, gy = np.meshgrid((np.arange(9) - 4.0) * 0.054, (np.arange(6) - 2.5) * 0.054)
     corners_board = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)  # (54, 3) [m]
     parts = []
@@ -106,8 +104,7 @@ def calibrated_correction(model: KinectDepthModel = KinectDepthModel(), *, views
         true_depth = (normal @ t) / (rays @ normal)
         measured = model.apply(true_depth, rng)
         corners = corners_board @ R.T + t  # (54, 3) in the camera
-        px = np.stack([f * corners[:, 0] / corners[:, 2] + cx, f * corners[:, 1] / corners[:, 2] + cy], axis=1)
-        z_meas = sample_depth(measured, px)
+        z_meas = sample_depth(measured, camera.project(corners))
         ok = np.isfinite(z_meas)
         parts.append(CornerDepths(corners[ok, 2], z_meas[ok], np.full(int(ok.sum()), view)))
     return fit_depth_correction(CornerDepths.concat(parts), degree=2)
