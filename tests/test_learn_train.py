@@ -201,10 +201,16 @@ def test_config_errors(tmp_path, data):
         train("event", tiny_config(input_size=64), out=tmp_path / "r", data=data, progress=False)
 
 
-def test_on_the_fly_training_runs(tmp_path):
-    cfg = tiny_config(epochs=1, batch_size=4, val_fraction=0.5)
-    res = train("event", cfg, out=tmp_path, on_the_fly=8, progress=False)
+def test_on_the_fly_training_runs_and_resumes_only_on_the_same_samples(data, tmp_path):
+    cfg = tiny_config(epochs=2, batch_size=4, val_fraction=0.5)
+    res = train("event", cfg, out=tmp_path, on_the_fly=8, progress=False, stop_after_epochs=1)
     assert res.epochs_done == 1 and np.isfinite(res.rows[0]["val_loss"])
+    # Another on-the-fly size is another sample set; so is a folder of shards.
+    with pytest.raises(InputError, match="other data"):
+        train("event", cfg, out=tmp_path, on_the_fly=12, progress=False)
+    with pytest.raises(InputError, match="other data"):
+        train("event", cfg, out=tmp_path, data=data, progress=False)
+    assert train("event", cfg, out=tmp_path, on_the_fly=8, progress=False).epochs_done == 2
 
 
 def test_warm_start_from_weights_keeps_their_normalisation(data, tmp_path, capsys):
