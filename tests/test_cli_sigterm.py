@@ -6,11 +6,14 @@ import sys
 import time
 
 
-def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path):
+def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path, tmp_path_factory):
     out = tmp_path / "seq.h5"
+    # The child's stderr goes beside tmp_path (which must end empty) so that a failure shows it.
+    err_path = tmp_path_factory.mktemp("stderr") / "simulate.err"
+    err = open(err_path, "w")
     proc = subprocess.Popen([sys.executable, "-m", "rgbde.cli.main", "simulate", "sequence", "--motion", "fast",
                              "--seconds", "20", "--seed", "1", "--rgb-scale", "0.25", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=err)
     try:
         deadline = time.monotonic() + 120
         while not list(tmp_path.glob(".seq.h5.tmp-*")):  # the writer has started
@@ -18,8 +21,10 @@ def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path)
             assert time.monotonic() < deadline, "no temporary file appeared"
             time.sleep(0.05)
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        rc = proc.wait(timeout=60)
+        assert rc == 128 + signal.SIGTERM, f"exit status {rc}; stderr:\n{err_path.read_text()[-2000:]}"
     finally:
         if proc.poll() is None:
             proc.kill()
+        err.close()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
