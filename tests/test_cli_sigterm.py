@@ -10,10 +10,10 @@ def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path,
     out = tmp_path / "seq.h5"
     # The child's stderr goes beside tmp_path (which must end empty) so that a failure shows it.
     err_path = tmp_path_factory.mktemp("stderr") / "simulate.err"
-    err = open(err_path, "w")
-    proc = subprocess.Popen([sys.executable, "-m", "rgbde.cli.main", "simulate", "sequence", "--motion", "fast",
-                             "--seconds", "20", "--seed", "1", "--rgb-scale", "0.25", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=err)
+    with open(err_path, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "rgbde.cli.main", "simulate", "sequence", "--motion", "fast",
+                                 "--seconds", "20", "--seed", "1", "--rgb-scale", "0.25", "--out", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=err)  # the child holds its own copy
     try:
         deadline = time.monotonic() + 120
         while not list(tmp_path.glob(".seq.h5.tmp-*")):  # the writer has started
@@ -26,5 +26,4 @@ def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path,
     finally:
         if proc.poll() is None:
             proc.kill()
-        err.close()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
