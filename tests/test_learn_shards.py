@@ -60,6 +60,23 @@ def test_existing_valid_shards_are_skipped_and_bad_ones_redone(reference, tmp_pa
     assert bad.read_bytes() == (reference / bad.name).read_bytes()
 
 
+def test_existing_frame_shards_are_skipped(tmp_path):
+    """The RGB-D config holds tuples (ranges), which the JSON header stores as lists: still a match."""
+    from rgbde.learn import frame_samples as fs
+
+    cfg = fs.FrameDataConfig(input_size=32)
+    assert any(isinstance(v, tuple) for v in vars(cfg).values())
+    path, written = shards.write_shard(tmp_path, "frame", cfg, n=2, seed=1, shard=0, num_shards=1, progress=False)
+    assert written
+    stamp = path.stat().st_mtime_ns
+    again, written = shards.write_shard(tmp_path, "frame", cfg, n=2, seed=1, shard=0, num_shards=1, progress=False)
+    assert again == path and not written and path.stat().st_mtime_ns == stamp
+    # Another config is still a mismatch, regenerated.
+    other = fs.FrameDataConfig(input_size=32, radius_range_m=(0.5, 1.0))
+    _, written = shards.write_shard(tmp_path, "frame", other, n=2, seed=1, shard=0, num_shards=1, progress=False)
+    assert written
+
+
 def test_a_killed_job_resumes_to_the_same_files(reference, tmp_path):
     code = ("import sys; from rgbde.cli import cmd_dataset; from rgbde.learn import event_samples as es, registry; "
             "registry.DATA_PRESETS['event']['tiny'] = {'input_size': 48, 'max_renders': 8}; "

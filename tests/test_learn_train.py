@@ -295,3 +295,54 @@ def test_shipped_training_configs_load():
     for f in files:
         cfg = train_config(f)
         assert cfg.data_scale == "cpu" and cfg.threads == 1
+
+
+def test_bf16_training_learns_resumes_exactly_and_validates_in_float32(data, tmp_path):
+    """Mixed precision: the same schedule, exact resume, a differing (bf16) path, float32 weights."""
+    cfg = tiny_config(precision="bf16", epochs=3, lr_step_epochs=3)
+    straight = train("event", cfg, out=tmp_path / "a", data=data, progress=False)
+    train("event", cfg, out=tmp_path / "b", data=data, progress=False, stop_after_epochs=1)
+    train("event", cfg, out=tmp_path / "b", data=data, progress=False)
+    sa, sb = _state(tmp_path / "a"), _state(tmp_path / "b")
+    for k, v in sa["model"].items():
+        assert v.dtype != torch.bfloat16
+        torch.testing.assert_close(sb["model"][k], v, atol=1e-6, rtol=0)
+    fp32 = train("event", tiny_config(epochs=3, lr_step_epochs=3), out=tmp_path / "c", data=data, progress=False)
+    # Rounded products: not the float32 run, but close to it.
+    assert straight.rows[0]["train_loss"] != fp32.rows[0]["train_loss"]
+    assert straight.rows[0]["train_loss"] == pytest.approx(fp32.rows[0]["train_loss"], rel=0.05)
+    # A run started in one precision does not resume in the other.
+    with pytest.raises(InputError, match="different"):
+        train("event", tiny_config(epochs=4, lr_step_epochs=3), out=tmp_path / "a", data=data, progress=False)
+    with pytest.raises(InputError, match="precision"):
+        tiny_config(precision="fp16")
+
+
+def test_event_net_overfits_under_bf16_autocast(data):
+    """The bf16 forward pass still drives the loss on a small fixed set far down (float32 weights)."""
+    from rgbde.learn.event_net import EventNet
+    from rgbde.learn.train import ArrayDataset
+
+    source = shards.open_dataset(data, kind="event")
+    ds = ArrayDataset(source, np.arange(16), ("spikes",))
+    x = torch.stack([ds[i][0] for i in range(len(ds))])
+    y = torch.stack([ds[i][1] for i in range(len(ds))])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    net = EventNet(SIZE, dropout=0.0)
+    net.fit_normalisation({"spikes": x.numpy()}, source.stats)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(200):  # float32 reaches the same loss (0.013 from 0.23) in these 200 steps
+        opt.zero_grad()
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            prediction = net(x)
+        assert prediction.dtype == torch.bfloat16
+        loss = torch.nn.functional.mse_loss(prediction.float(), y)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    torch.set_num_threads(threads)
+    assert all(p.dtype == torch.float32 for p in net.parameters())
+    assert losses[-1] < 0.1 * losses[0]

@@ -10,7 +10,7 @@ import platform
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="benchmark stages (render, events, nets, track, all); medians after warm-up",
+        help="benchmark stages (render, events, nets, train, track, all); medians after warm-up",
         description="Time rgbde's stages on this machine: medians over repeated runs after a warm-up, "
         "with peers timed in the same run where they are installed.",
     )
@@ -38,13 +38,20 @@ def _bench_nets(repeats):
     return bench_nets(**({} if repeats is None else {"repeats": repeats}))
 
 
+def _bench_train(repeats):
+    from rgbde.bench.training import bench_training
+
+    return bench_training(**({} if repeats is None else {"repeats": repeats}))
+
+
 def _bench_track(repeats):
     from rgbde.bench.track import bench_track
 
     return bench_track(**({} if repeats is None else {"repeats": repeats}))
 
 
-_STAGES = {"render": _bench_render, "events": _bench_events, "nets": _bench_nets, "track": _bench_track}
+_STAGES = {"render": _bench_render, "events": _bench_events, "nets": _bench_nets, "train": _bench_train,
+           "track": _bench_track}
 
 
 def machine() -> dict:

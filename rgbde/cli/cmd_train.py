@@ -25,6 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, help="override the config's epoch count")
     p.add_argument("--workers", type=int, help="override the config's DataLoader workers")
     p.add_argument("--threads", type=int, help="override the config's torch threads per process")
+    p.add_argument("--precision", choices=["fp32", "bf16"],
+                   help="override the config's training precision (bf16: autocast, fastest on CPUs with AMX)")
     p.add_argument("--stop-after", type=int, metavar="E", help="stop after E epochs of this call (resumable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -62,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         overrides["num_workers"] = args.workers
     if args.threads is not None:
         overrides["threads"] = args.threads
+    if args.precision is not None:
+        overrides["precision"] = args.precision
     if args.init is not None:
         if not args.init.is_file():
             from rgbde.errors import InputError

@@ -80,6 +80,11 @@ def ms_from_s(t_s):
     return np.asarray(t_s, dtype=np.float64) * 1e3
 
 
+def s_from_ms(t_ms):
+    """Milliseconds -> seconds (float64)."""
+    return np.asarray(t_ms, dtype=np.float64) / 1e3
+
+
 def rad_from_deg(x):
     """Degrees -> radians."""
     return np.deg2rad(np.asarray(x, dtype=np.float64))

@@ -209,7 +209,8 @@ def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards:
         "num_shards": int(num_shards),
         "start": start,
         "count": stop - start,
-        "config": registry.config_to_dict(cfg),
+        # As the JSON header stores it (tuples become lists), so an existing shard's config compares equal.
+        "config": json.loads(json.dumps(registry.config_to_dict(cfg))),
     }
 
 

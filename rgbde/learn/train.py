@@ -16,6 +16,13 @@ P-th sample of the epoch's permutation and a batch of ``batch_size // P``;
 gradients are averaged by ``DistributedDataParallel`` (gloo on CPU, NCCL on
 CUDA). Rank 0 writes the files; each rank keeps its own RNG state file
 (``rng-rankR-epochE.pt``).
+
+Mixed precision (``precision: "bf16"``): the training forward pass runs under
+``torch.autocast`` in bfloat16 (convolutions and matrix products; batch norm,
+the loss, the weights and Adam's state stay float32). On a CPU with AMX
+(Sapphire Rapids and later) this trains the 96 px RGB-D net 1.7x and the
+100 px event net 1.4x faster (docs/training.md); validation always runs in
+float32, so its figures compare across precisions.
 """
 
 from __future__ import annotations
@@ -36,6 +43,10 @@ from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
 from rgbde.learn.augment import mirror_batch, mirror_flags
 from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
+
+
+#: Training precisions: the autocast dtype of the forward pass (None: plain float32).
+PRECISIONS = {"fp32": None, "bf16": "bfloat16"}
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,7 @@ class TrainConfig:
     init_weights: str = ""  # warm start: a weights file of this kind and input size ("" = fresh init)
     mirror_prob: float = 0.0  # left-right mirror augmentation (rgbde.learn.augment), per training sample
     precise_bn_samples: int = 2048  # recompute BN statistics on this many training samples per epoch (0: off)
+    precision: str = "fp32"  # "fp32", or "bf16": the training forward pass under bfloat16 autocast
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "lr_step_epochs"):
@@ -70,13 +82,15 @@ class TrainConfig:
             raise InputError("lr", f"must be > 0, got {self.lr}")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise InputError("mirror_prob", f"must lie in [0, 1], got {self.mirror_prob}")
+        if self.precision not in PRECISIONS:
+            raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got {self.precision!r}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise InputError("val_fraction", f"must lie in [0, 1), got {self.val_fraction}")
 
 
 #: Values of config keys added after a run was started: a stored run without
 #: them ran with these (so it resumes as it began).
-LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0}
+LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0, "precision": "fp32"}
 
 #: Config keys a resumed run may change: speed only, or ``epochs`` (the first E
 #: epochs do not depend on how many follow, so a finished run can be extended).
@@ -453,6 +467,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         net = DistributedDataParallel(model)
 
     loss_fn = torch.nn.MSELoss()
+    autocast_dtype = PRECISIONS[cfg.precision]
     epochs_run = 0
     for epoch in range(start_epoch, cfg.epochs):
         if stop_after_epochs is not None and epochs_run >= stop_after_epochs:
@@ -477,7 +492,10 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             inputs = [_to(x, device, cfg.channels_last) for x in inputs]
             label = label.to(device)
             optimiser.zero_grad(set_to_none=True)
-            loss = loss_fn(net(*inputs), label)
+            with torch.autocast(device.type, dtype=getattr(torch, autocast_dtype or "float32"),
+                                enabled=autocast_dtype is not None):
+                prediction = net(*inputs)
+            loss = loss_fn(prediction.float(), label)
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * label.shape[0]
