@@ -3,6 +3,7 @@
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 
 
@@ -27,3 +28,29 @@ def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path,
         if proc.poll() is None:
             proc.kill()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_sigterm_handled_inside_a_finaliser_still_stops_the_command():
+    """Python drops an exception raised in ``__del__``; the SIGTERM must not be lost with it."""
+    script = textwrap.dedent("""
+        import os, signal, time
+        from rgbde.cli.main import _exit_on_sigterm
+        _exit_on_sigterm()
+
+        class Dropped:
+            def __del__(self):
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(1000):  # bytecodes: the handler runs here, inside __del__
+                    pass
+
+        try:
+            d = Dropped()
+            del d
+            time.sleep(5)
+            print("ran on after SIGTERM")
+        finally:
+            print("cleaned up")
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 128 + signal.SIGTERM, done.stderr
+    assert done.stdout.split() == ["cleaned", "up"]  # the finally block ran, the rest did not

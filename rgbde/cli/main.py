@@ -29,12 +29,37 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _exit_on_sigterm() -> None:
     """Turn SIGTERM (a scheduler's or ``kill``'s stop) into ``SystemExit`` so that ``finally`` blocks
-    and context managers run: atomic writers then delete their temporary files instead of leaving them."""
+    and context managers run: atomic writers then delete their temporary files instead of leaving them.
+
+    Python drops an exception raised where it cannot propagate (a ``__del__``, a
+    weakref callback: "Exception ignored in ..."); a signal handled there would
+    be lost and the command would run on. ``sys.unraisablehook`` catches that
+    case and delivers the signal again a moment later, outside that code.
+    """
     import signal
     import threading
 
-    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
-        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) != signal.SIG_DFL:
+        return
+    signal.signal(signal.SIGTERM, _raise_exit)
+    previous_hook = sys.unraisablehook
+
+    def redeliver_dropped_exit(unraisable):
+        if getattr(unraisable.exc_value, "rgbde_signal", None) is None:
+            previous_hook(unraisable)
+            return
+        import os
+
+        threading.Timer(0.01, os.kill, (os.getpid(), unraisable.exc_value.rgbde_signal)).start()
+
+    sys.unraisablehook = redeliver_dropped_exit
+
+
+def _raise_exit(signum, frame):
+    exc = SystemExit(128 + signum)
+    exc.rgbde_signal = signum  # marks it as ours for the unraisable hook
+    raise exc
 
 
 def main(argv: list[str] | None = None) -> int:
