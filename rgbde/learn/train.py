@@ -20,9 +20,9 @@ CUDA). Rank 0 writes the files; each rank keeps its own RNG state file
 Mixed precision (``precision: "bf16"``): the training forward pass runs under
 ``torch.autocast`` in bfloat16 (convolutions and matrix products; batch norm,
 the loss, the weights and Adam's state stay float32). On a CPU with AMX
-(Sapphire Rapids and later) this trains the 96 px RGB-D net 1.7x and the
-100 px event net 1.4x faster (docs/training.md); validation always runs in
-float32, so its figures compare across precisions.
+(Sapphire Rapids and later) a training step of either cpu-scale net is about
+1.8x faster (``rgbde bench train``, docs/training.md); validation always runs
+in float32, so its figures compare across precisions.
 """
 
 from __future__ import annotations
