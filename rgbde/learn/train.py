@@ -45,8 +45,8 @@ from rgbde.learn.augment import mirror_batch, mirror_flags
 from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
 
 
-#: Training precisions: the autocast dtype of the forward pass (None: plain float32).
-PRECISIONS = {"fp32": None, "bf16": "bfloat16"}
+#: Training precisions: plain float32, or the forward pass under bfloat16 autocast.
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -467,7 +467,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         net = DistributedDataParallel(model)
 
     loss_fn = torch.nn.MSELoss()
-    autocast_dtype = PRECISIONS[cfg.precision]
+    bf16 = cfg.precision == "bf16"
     epochs_run = 0
     for epoch in range(start_epoch, cfg.epochs):
         if stop_after_epochs is not None and epochs_run >= stop_after_epochs:
@@ -492,8 +492,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             inputs = [_to(x, device, cfg.channels_last) for x in inputs]
             label = label.to(device)
             optimiser.zero_grad(set_to_none=True)
-            with torch.autocast(device.type, dtype=getattr(torch, autocast_dtype or "float32"),
-                                enabled=autocast_dtype is not None):
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
                 prediction = net(*inputs)
             loss = loss_fn(prediction.float(), label)
             loss.backward()
