@@ -71,6 +71,12 @@ def test_existing_frame_shards_are_skipped(tmp_path):
     stamp = path.stat().st_mtime_ns
     again, written = shards.write_shard(tmp_path, "frame", cfg, n=2, seed=1, shard=0, num_shards=1, progress=False)
     assert again == path and not written and path.stat().st_mtime_ns == stamp
+    # The header holds the config in its stored (JSON) form, the one training compares against.
+    from rgbde.learn import registry
+
+    stored = shards.read_header(path)[0]["config"]
+    assert stored == registry.config_as_stored(cfg) != registry.config_to_dict(cfg)
+    assert stored["radius_range_m"] == list(cfg.radius_range_m)
     # Another config is still a mismatch, regenerated.
     other = fs.FrameDataConfig(input_size=32, radius_range_m=(0.5, 1.0))
     _, written = shards.write_shard(tmp_path, "frame", other, n=2, seed=1, shard=0, num_shards=1, progress=False)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import json
 import math
 from dataclasses import dataclass
 
@@ -123,6 +124,15 @@ def config_from_dict(cls, values: dict, *, where: str):
 def config_to_dict(cfg) -> dict:
     """A data configuration as a JSON-able dict."""
     return dataclasses.asdict(cfg)
+
+
+def config_as_stored(cfg) -> dict:
+    """A data configuration as it reads back from JSON (tuples become lists).
+
+    Shard headers store the config as JSON, so this is the form to compare a
+    config with one read from a file.
+    """
+    return json.loads(json.dumps(config_to_dict(cfg)))
 
 
 def make_network(kind: str, input_size: int):

@@ -210,7 +210,7 @@ def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards:
         "start": start,
         "count": stop - start,
         # As the JSON header stores it (tuples become lists), so an existing shard's config compares equal.
-        "config": json.loads(json.dumps(registry.config_to_dict(cfg))),
+        "config": registry.config_as_stored(cfg),
     }
 
 

@@ -556,8 +556,7 @@ def run_data_config(kind: str, cfg: TrainConfig):
 
 
 def _check_data_config(found: dict, expected, where) -> None:
-    exp = registry.config_to_dict(expected)
-    exp = json.loads(json.dumps(exp))  # tuples -> lists, as the shard headers store them
+    exp = registry.config_as_stored(expected)
     if found != exp:
         diff = sorted(k for k in set(found) | set(exp) if found.get(k) != exp.get(k))
         raise InputError(where, f"dataset was made with a different data config (fields {diff}); "
