@@ -12,7 +12,7 @@ import pytest
 
 from rgbde.errors import InputError
 from rgbde.learn import event_samples as es
-from rgbde.learn import shards
+from rgbde.learn import registry, shards
 
 CFG = es.EventDataConfig(input_size=48, max_renders=8)
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,8 +72,6 @@ def test_existing_frame_shards_are_skipped(tmp_path):
     again, written = shards.write_shard(tmp_path, "frame", cfg, n=2, seed=1, shard=0, num_shards=1, progress=False)
     assert again == path and not written and path.stat().st_mtime_ns == stamp
     # The header holds the config in its stored (JSON) form, the one training compares against.
-    from rgbde.learn import registry
-
     stored = shards.read_header(path)[0]["config"]
     assert stored == registry.config_as_stored(cfg) != registry.config_to_dict(cfg)
     assert stored["radius_range_m"] == list(cfg.radius_range_m)

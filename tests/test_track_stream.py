@@ -54,11 +54,13 @@ def test_unknown_backend_is_refused():
 def test_fast_path_tracks_like_the_reference_path(seq_path):
     """Reset to the truth before every frame: per-frame poses of both paths agree to 1 mm / 0.01 deg.
 
-    The RGB-D step's input is a step function of the pose it starts from (the
-    depth crop samples nearest pixels, the inputs are float16), so the event
-    step's float-rounding difference (~0.003 deg) moves it by a sample on the
-    odd frame: measured 0.10 deg on one of 9 frames with the round-21 weights,
-    0.002 deg on the rest. Hence a tight median and a looser maximum.
+    The RGB-D step's input is a step function of the pose it starts from
+    (among other things the depth crop samples nearest pixels and the inputs
+    are float16), so the event step's float-rounding difference (~0.003 deg)
+    moves it by a sample on the odd frame: measured with the round-21 weights,
+    0.10 deg on one of 9 frames, 0.02 deg or less on the rest (median 0.002;
+    the frame tracker alone agrees to 0.003 deg). Hence a tight median and a
+    looser maximum.
     """
     with load_sequence(seq_path) as seq:
         runs = {b: track_sequence(tracker_factory("cascade", backend=b, threads=1)(seq), seq,
