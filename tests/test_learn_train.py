@@ -346,3 +346,24 @@ def test_event_net_overfits_under_bf16_autocast(data):
     torch.set_num_threads(threads)
     assert all(p.dtype == torch.float32 for p in net.parameters())
     assert losses[-1] < 0.1 * losses[0]
+
+
+def test_dropout_key_sets_every_dropout_layer_and_is_part_of_the_run(data, tmp_path):
+    """``dropout`` overrides the networks' 0.3 for a run (train mode becomes deterministic at 0)."""
+    from rgbde.learn.event_net import EventNet
+    from rgbde.learn.train import set_dropout
+
+    net = EventNet(input_size=SIZE).train()
+    x = torch.rand(4, 9, SIZE, SIZE)
+    torch.manual_seed(0)
+    assert not torch.equal(net(x), net(x))  # the paper's 0.3: two passes differ
+    assert set_dropout(net, 0.0) == 5  # four fire blocks and the FC layer
+    assert torch.equal(net(x), net(x))
+
+    run = train("event", tiny_config(epochs=1, dropout=0.0), out=tmp_path / "run", data=data, progress=False)
+    assert run.epochs_done == 1
+    assert _state(tmp_path / "run")["run"]["train_config"]["dropout"] == 0.0
+    with pytest.raises(InputError, match="train_config"):
+        train("event", tiny_config(epochs=2, dropout=0.1), out=tmp_path / "run", data=data, progress=False)
+    with pytest.raises(InputError, match="dropout"):
+        tiny_config(dropout=1.5)

@@ -73,6 +73,7 @@ class TrainConfig:
     mirror_prob: float = 0.0  # left-right mirror augmentation (rgbde.learn.augment), per training sample
     precise_bn_samples: int = 2048  # recompute BN statistics on this many training samples per epoch (0: off)
     precision: str = "fp32"  # "fp32", or "bf16": the training forward pass under bfloat16 autocast
+    dropout: float | None = None  # None: the network's own (the papers' 0.3); else every dropout layer's p
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "lr_step_epochs"):
@@ -84,13 +85,16 @@ class TrainConfig:
             raise InputError("mirror_prob", f"must lie in [0, 1], got {self.mirror_prob}")
         if self.precision not in PRECISIONS:
             raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got {self.precision!r}")
+        if self.dropout is not None and not 0.0 <= self.dropout < 1.0:
+            raise InputError("dropout", f"must lie in [0, 1) or be null, got {self.dropout}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise InputError("val_fraction", f"must lie in [0, 1), got {self.val_fraction}")
 
 
 #: Values of config keys added after a run was started: a stored run without
 #: them ran with these (so it resumes as it began).
-LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0, "precision": "fp32"}
+LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0, "precision": "fp32",
+               "dropout": None}
 
 #: Config keys a resumed run may change: speed only, or ``epochs`` (the first E
 #: epochs do not depend on how many follow, so a finished run can be extended).
@@ -104,6 +108,19 @@ TRAIN_PRESETS: dict[str, dict] = {
     "paper": {},
     "cpu": {"data_scale": "cpu", "epochs": 6, "batch_size": 64, "lr_step_epochs": 2, "max_val_samples": 2000},
 }
+
+
+def set_dropout(model, p: float) -> int:
+    """Set the probability of every dropout layer of ``model`` (a torch module) to ``p``; returns how many.
+
+    Layers a network built as identities (dropout 0 at construction) stay identities.
+    """
+    import torch
+
+    layers = [m for m in model.modules() if isinstance(m, torch.nn.modules.dropout._DropoutNd)]
+    for m in layers:
+        m.p = float(p)
+    return len(layers)
 
 
 def train_config(name_or_path: str | os.PathLike, **overrides) -> TrainConfig:
@@ -412,6 +429,8 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         if stats is None and kind == "event":  # on the fly: the largest voxel of the subset
             stats = {"spikes": {"max_abs": float(np.abs(batch["spikes"]).max())}}
         model.fit_normalisation(batch, stats)
+    if cfg.dropout is not None:
+        set_dropout(model, cfg.dropout)
     model.to(device)
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)
