@@ -117,7 +117,8 @@ def set_dropout(model, p: float) -> int:
     """
     import torch
 
-    layers = [m for m in model.modules() if isinstance(m, torch.nn.modules.dropout._DropoutNd)]
+    kinds = (torch.nn.Dropout, torch.nn.Dropout1d, torch.nn.Dropout2d, torch.nn.Dropout3d)
+    layers = [m for m in model.modules() if isinstance(m, kinds)]
     for m in layers:
         m.p = float(p)
     return len(layers)
