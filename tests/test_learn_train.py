@@ -348,8 +348,10 @@ def test_event_net_overfits_under_bf16_autocast(data):
     assert losses[-1] < 0.1 * losses[0]
 
 
-def test_dropout_key_sets_every_dropout_layer_and_is_part_of_the_run(data, tmp_path):
+def test_dropout_key_sets_every_dropout_layer_and_is_part_of_the_run(data, tmp_path, monkeypatch):
     """``dropout`` overrides the networks' 0.3 for a run (train mode becomes deterministic at 0)."""
+    import torch.nn.functional as F
+
     from rgbde.learn.event_net import EventNet
     from rgbde.learn.train import set_dropout
 
@@ -360,8 +362,16 @@ def test_dropout_key_sets_every_dropout_layer_and_is_part_of_the_run(data, tmp_p
     assert set_dropout(net, 0.0) == 5  # four fire blocks and the FC layer
     assert torch.equal(net(x), net(x))
 
+    used = []  # the probability every dropout layer runs with during training
+    real_dropout = F.dropout
+    monkeypatch.setattr(F, "dropout", lambda x, p=0.5, training=True, inplace=False:
+                        used.append(p) or real_dropout(x, p, training, inplace))
+    train("event", tiny_config(epochs=1), out=tmp_path / "default", data=data, progress=False)
+    assert used and set(used) == {0.3}
+    used.clear()
     run = train("event", tiny_config(epochs=1, dropout=0.0), out=tmp_path / "run", data=data, progress=False)
     assert run.epochs_done == 1
+    assert used and set(used) == {0.0}
     assert _state(tmp_path / "run")["run"]["train_config"]["dropout"] == 0.0
     with pytest.raises(InputError, match="train_config"):
         train("event", tiny_config(epochs=2, dropout=0.1), out=tmp_path / "run", data=data, progress=False)
