@@ -10,7 +10,7 @@ from rgbde.cli.main import COMMANDS, build_parser, main
 
 
 def test_every_command_has_help(capsys):
-    for name in list(COMMANDS) + ["track", "precise-bn"]:
+    for name in list(COMMANDS) + ["track", "precise-bn", "test-time"]:
         with pytest.raises(SystemExit) as exc:
             main([name, "--help"])
         assert exc.value.code == 0
@@ -63,8 +63,8 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
 def test_parser_lists_only_implemented_commands():
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    # `evaluate`'s module also adds `track`, `train`'s adds `precise-bn`.
-    assert set(sub.choices) == set(COMMANDS) | {"track", "precise-bn"}
+    # `evaluate`'s module also adds `track`, `train`'s adds `precise-bn` and `test-time`.
+    assert set(sub.choices) == set(COMMANDS) | {"track", "precise-bn", "test-time"}
 
 
 def test_paper_scale_script_is_valid_bash():

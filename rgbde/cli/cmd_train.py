@@ -53,6 +53,19 @@ def register(sub) -> None:
     q.add_argument("--out", type=Path, required=True, help="output weights file")
     q.set_defaults(func=run_precise_bn)
 
+    t = sub.add_parser("test-time", help="set how a weights file's net runs at test time (flip averaging)",
+                       description="Write a copy of a weights file whose metadata asks for test-time MODE: "
+                                   "'mirror' averages the net's delta with its delta for the left-right flipped "
+                                   "input, 'flip4' over the left-right, upside-down and both flips too "
+                                   "(rgbde/learn/test_time.py); 'none' runs the bare net. Validation, the "
+                                   "trackers and export follow the file. The tensors are unchanged.")
+    t.add_argument("kind", choices=["event", "frame"], help="which network")
+    t.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
+    t.add_argument("--mode", choices=["none", "mirror", "flip4"], required=True,
+                   help="test-time mode (passes of the net per input: 1, 2, 4)")
+    t.add_argument("--out", type=Path, required=True, help="output weights file (may be --weights itself)")
+    t.set_defaults(func=run_test_time)
+
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.learn.train import train, train_config
@@ -89,7 +102,7 @@ def run_precise_bn(args: argparse.Namespace) -> int:
     from rgbde.learn.train import ArrayDataset, TrainConfig, _split
     from rgbde.learn.weights import load_weights, save_weights
 
-    model, meta = load_weights(args.weights, kind=args.kind)
+    model, meta = load_weights(args.weights, kind=args.kind, test_time=False)
     source = open_dataset(args.data, kind=args.kind)
     size = int(source.config.get("input_size", -1))
     if size != int(meta["input_size"]):
@@ -103,4 +116,18 @@ def run_precise_bn(args: argparse.Namespace) -> int:
     meta["precise_bn"] = {"samples": seen, "data": args.data.name, "seed": args.seed}
     save_weights(args.out, model.eval(), meta)
     print(f"wrote {args.out}: batch-norm statistics of {seen} training samples of {args.data}")
+    return 0
+
+
+def run_test_time(args: argparse.Namespace) -> int:
+    from rgbde.learn.weights import load_weights, save_weights
+
+    model, meta = load_weights(args.weights, kind=args.kind, test_time=False)
+    meta = dict(meta)
+    if args.mode == "none":
+        meta.pop("test_time", None)
+    else:
+        meta["test_time"] = args.mode
+    save_weights(args.out, model, meta)
+    print(f"wrote {args.out}: test-time mode {args.mode}")
     return 0

@@ -33,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(r, sort_keys=True))
     else:
-        print(f"{r['kind']} net on {r['samples']} fresh samples (seed {r['seed']}), weights {r['weights']}")
+        print(f"{r['kind']} net on {r['samples']} fresh samples (seed {r['seed']}), weights {r['weights']}"
+              + (f" (test time: {r['test_time']})" if r["test_time"] != "none" else ""))
         print(f"  network:    {r['trans_err_mm']:7.2f} mm  {r['rot_err_deg']:6.2f} deg")
         print(f"  zero delta: {r['zero_trans_err_mm']:7.2f} mm  {r['zero_rot_err_deg']:6.2f} deg")
         print(f"  reduction:  {100 * r['trans_reduction']:6.1f} %   {100 * r['rot_reduction']:6.1f} %")

@@ -418,7 +418,8 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     if cfg.init_weights:
         # Fine-tuning keeps the weights' own normalisation buffers: refitting
         # them would change what every trained filter sees.
-        model, _ = weights_mod.load_weights(cfg.init_weights, kind=kind, input_size=data_cfg.input_size)
+        model, _ = weights_mod.load_weights(cfg.init_weights, kind=kind, input_size=data_cfg.input_size,
+                                            test_time=False)
         model.train()
     else:
         model = registry.make_network(kind, data_cfg.input_size)

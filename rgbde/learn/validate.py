@@ -51,7 +51,8 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
 
     Returns a dict with ``trans_err_mm``, ``rot_err_deg``, ``zero_trans_err_mm``,
     ``zero_rot_err_deg`` (means over the samples), medians, ``per_axis``
-    (``per_axis_errors``), ``samples``, ``seed``, ``kind`` and ``weights``.
+    (``per_axis_errors``), ``samples``, ``seed``, ``kind``, ``weights`` and
+    ``test_time`` (the weights' test-time mode, ``rgbde.learn.test_time``).
     ``plot``: also write a PNG of predicted vs true delta, one panel per axis.
     """
     import torch
@@ -95,6 +96,7 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     return {
         "kind": kind,
         "weights": str(path),
+        "test_time": meta.get("test_time", "none"),
         "samples": int(samples),
         "seed": int(seed),
         "trans_err_mm": float(t_mm.mean()),

@@ -126,17 +126,26 @@ def checked_metadata(path: str | os.PathLike, *, kind: str | None = None, input_
     meta = read_metadata(path)
     if kind is not None and meta["kind"] != kind:
         raise InputError(path, f"weights are for the {meta['kind']} net, not the {kind} net")
+    from rgbde.learn.test_time import TEST_TIME_MODES
+
+    if meta.get("test_time", "none") not in TEST_TIME_MODES:
+        raise InputError(path, f"unknown test_time {meta['test_time']!r} in its metadata; expected one of "
+                               f"{', '.join(TEST_TIME_MODES)}")
     if input_size is not None and int(meta["input_size"]) != int(input_size):
         raise InputError(path, f"weights were trained for {meta['input_size']}x{meta['input_size']} inputs; "
                                f"got {input_size}x{input_size}")
     return meta
 
 
-def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size: int | None = None):
+def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size: int | None = None,
+                 test_time: bool = True):
     """``(model, meta)``: the network rebuilt from a weights file, in eval mode, float32.
 
     ``kind``/``input_size``: what the caller will feed; a file for another kind
     or size is an ``InputError`` (not a silent shape error later).
+    ``test_time``: wrap the net as the file's ``test_time`` metadata asks
+    (``rgbde.learn.test_time``; the predictor validation and the trackers run);
+    False gives the bare net (training, averaging, batch-norm statistics).
     """
     import torch
     from safetensors.torch import load_file
@@ -155,6 +164,10 @@ def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size
     model.load_state_dict({k: (v.to(expected[k].dtype) if k in expected else v) for k, v in state.items()},
                           strict=True)
     model.float().eval()
+    if test_time:
+        from rgbde.learn.test_time import with_test_time
+
+        model = with_test_time(model, meta.get("test_time"))
     return model, meta
 
 

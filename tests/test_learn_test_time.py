@@ -1,0 +1,106 @@
+"""Test-time flip averaging: exact flip equivariance, the weights' metadata, every path follows it."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rgbde.errors import InputError
+from rgbde.learn import registry
+from rgbde.learn.augment import MIRROR_LABEL_SIGNS
+from rgbde.learn.test_time import FlipAveraged, view_signs, with_test_time
+from rgbde.learn.weights import export_onnx, load_weights, read_metadata, save_weights, training_metadata
+
+SIZE = 48
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    torch.manual_seed(1)
+    net = registry.make_network("event", SIZE)
+    net.fit_normalisation({}, {"spikes": {"max_abs": 8.0}})
+    net.eval()
+    cfg = registry.data_config("event", "cpu", input_size=SIZE)
+    path = tmp_path_factory.mktemp("w") / "event.safetensors"
+    save_weights(path, net, training_metadata("event", cfg, net, epoch=1))
+    return path
+
+
+def _inputs(n=3, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(n, 9, SIZE, SIZE, generator=g) * 4
+
+
+def test_flip_signs_are_the_label_transforms_of_the_flipped_scenes():
+    """Signs from the geometry: translation A t, rotation vector det(A) A r for the scene's flip A."""
+    for dims, A in (((3,), np.diag([-1.0, 1, 1])), ((2,), np.diag([1.0, -1, 1])), ((2, 3), np.diag([-1.0, -1, 1]))):
+        want = np.concatenate([np.diag(A), np.linalg.det(A) * np.diag(A)])
+        np.testing.assert_array_equal(view_signs(dims), want)
+    np.testing.assert_array_equal(view_signs((3,)), MIRROR_LABEL_SIGNS)
+
+
+@pytest.mark.parametrize("mode, views", [("mirror", [(), (3,)]), ("flip4", [(), (3,), (2,), (2, 3)])])
+def test_flip_average_is_the_mean_of_the_views_and_exactly_flip_equivariant(weights, mode, views):
+    net, _ = load_weights(weights)
+    wrapped = with_test_time(net, mode)
+    assert isinstance(wrapped, FlipAveraged) and not wrapped.training
+    assert with_test_time(net, "none") is net and with_test_time(net, None) is net
+    x = _inputs()
+    with torch.no_grad():
+        ref = sum(net(torch.flip(x, dims=list(v)) if v else x) * torch.from_numpy(view_signs(v))
+                  for v in views) / len(views)
+        got = wrapped(x)
+    torch.testing.assert_close(got, ref, atol=1e-6, rtol=0)
+    # The averaged predictor maps each flipped input to the flipped label, whatever the net:
+    # the property the bare net only approximates.
+    for v in views[1:]:
+        signs = torch.from_numpy(view_signs(v))
+        with torch.no_grad():
+            flipped = wrapped(torch.flip(x, dims=list(v)))
+            bare_gap = net(torch.flip(x, dims=list(v))) - net(x) * signs
+        torch.testing.assert_close(flipped, got * signs, atol=1e-6, rtol=0)
+        assert float(bare_gap.abs().max()) > 1e-3  # a random net is not equivariant
+    with pytest.raises(ValueError, match="unknown test-time mode"):
+        with_test_time(net, "sideways")
+
+
+def test_the_cli_sets_the_mode_and_validation_onnx_and_the_tracker_follow_it(weights, tmp_path, capsys):
+    from rgbde.cli.main import main
+    from rgbde.learn.validate import validate
+    from rgbde.track.backends import load_net
+
+    mirror = tmp_path / "mirror.safetensors"
+    assert main(["test-time", "event", "--weights", str(weights), "--mode", "flip4", "--out", str(mirror)]) == 0
+    assert read_metadata(mirror)["test_time"] == "flip4"
+    model, _ = load_weights(mirror)
+    bare, _ = load_weights(mirror, test_time=False)
+    assert isinstance(model, FlipAveraged) and not isinstance(bare, FlipAveraged)
+    original, _ = load_weights(weights)
+    for k, v in original.state_dict().items():  # tensors unchanged
+        torch.testing.assert_close(bare.state_dict()[k], v, atol=0, rtol=0)
+    x = _inputs(1, seed=3)
+    with torch.no_grad():
+        want = model(x).numpy()[0]
+    # Both tracker backends run the averaged predictor; the ONNX export agrees with PyTorch.
+    for backend in ("torch", "onnx"):
+        net, meta = load_net(mirror, "event", backend=backend, threads=1)
+        np.testing.assert_allclose(net(x.numpy()), want, atol=1e-4)
+    assert export_onnx(mirror, tmp_path / "mirror.onnx")["max_abs_diff"] < 1e-4
+    r = validate("event", samples=2, seed=1, weights=mirror, progress=False)
+    assert r["test_time"] == "flip4"
+    assert validate("event", samples=2, seed=1, weights=weights, progress=False)["test_time"] == "none"
+    # Back to none: the key is gone and the bare net loads.
+    plain = tmp_path / "plain.safetensors"
+    assert main(["test-time", "event", "--weights", str(mirror), "--mode", "none", "--out", str(plain)]) == 0
+    assert "test_time" not in read_metadata(plain)
+    assert not isinstance(load_weights(plain)[0], FlipAveraged)
+    capsys.readouterr()
+
+
+def test_an_unknown_mode_in_the_metadata_names_the_file(weights, tmp_path):
+    net, meta = load_weights(weights)
+    bad = tmp_path / "odd.safetensors"
+    save_weights(bad, net, dict(meta, test_time="sideways"))
+    with pytest.raises(InputError, match="odd.safetensors.*unknown test_time 'sideways'"):
+        load_weights(bad)
