@@ -87,6 +87,13 @@ def test_the_cli_sets_the_mode_and_validation_onnx_and_the_tracker_follow_it(wei
         net, meta = load_net(mirror, "event", backend=backend, threads=1)
         np.testing.assert_allclose(net(x.numpy()), want, atol=1e-4)
     assert export_onnx(mirror, tmp_path / "mirror.onnx")["max_abs_diff"] < 1e-4
+    import onnxruntime as ort  # the exported views follow the batch size (traced with 2)
+
+    x3 = _inputs(3, seed=4)
+    got3 = ort.InferenceSession(str(tmp_path / "mirror.onnx"), providers=["CPUExecutionProvider"]).run(
+        None, {"spikes": x3.numpy()})[0]
+    with torch.no_grad():
+        np.testing.assert_allclose(got3, model(x3).numpy(), atol=1e-4)
     r = validate("event", samples=2, seed=1, weights=mirror, progress=False)
     assert r["test_time"] == "flip4"
     assert validate("event", samples=2, seed=1, weights=weights, progress=False)["test_time"] == "none"

@@ -145,7 +145,7 @@ def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size
     or size is an ``InputError`` (not a silent shape error later).
     ``test_time``: wrap the net as the file's ``test_time`` metadata asks
     (``rgbde.learn.test_time``; the predictor validation and the trackers run);
-    False gives the bare net (training, averaging, batch-norm statistics).
+    False gives the bare net (training, batch-norm statistics, `rgbde test-time`).
     """
     import torch
     from safetensors.torch import load_file
