@@ -377,3 +377,26 @@ def test_dropout_key_sets_every_dropout_layer_and_is_part_of_the_run(data, tmp_p
         train("event", tiny_config(epochs=2, dropout=0.1), out=tmp_path / "run", data=data, progress=False)
     with pytest.raises(InputError, match="dropout"):
         tiny_config(dropout=1.5)
+
+
+def test_warm_start_and_precise_bn_use_the_bare_net_of_a_flip_averaged_file(data, tmp_path, capsys):
+    """``--init`` and ``precise-bn`` read a file with ``test_time`` as its bare net; the new run's weights are bare,
+    the precise-bn copy keeps the file's mode."""
+    from rgbde.cli.main import main
+    from rgbde.learn.test_time import FlipAveraged
+    from rgbde.learn.weights import load_weights, read_metadata
+
+    train("event", tiny_config(epochs=1), out=tmp_path / "base", data=data, progress=False)
+    flip4 = tmp_path / "flip4.safetensors"
+    assert main(["test-time", "event", "--weights", str(tmp_path / "base" / "best.safetensors"), "--mode", "flip4",
+                 "--out", str(flip4)]) == 0
+    tuned = train("event", tiny_config(epochs=1, init_weights=str(flip4)), out=tmp_path / "ft", data=data,
+                  progress=False)
+    assert tuned.epochs_done == 1
+    assert "test_time" not in read_metadata(tmp_path / "ft" / "best.safetensors")
+    assert not isinstance(load_weights(tmp_path / "ft" / "best.safetensors")[0], FlipAveraged)
+    assert main(["precise-bn", "event", "--weights", str(flip4), "--data", str(data), "--samples", "16",
+                 "--out", str(tmp_path / "bn.safetensors")]) == 0
+    assert read_metadata(tmp_path / "bn.safetensors")["test_time"] == "flip4"
+    assert isinstance(load_weights(tmp_path / "bn.safetensors")[0], FlipAveraged)
+    capsys.readouterr()
