@@ -111,3 +111,13 @@ def test_an_unknown_mode_in_the_metadata_names_the_file(weights, tmp_path):
     save_weights(bad, net, dict(meta, test_time="sideways"))
     with pytest.raises(InputError, match="odd.safetensors.*unknown test_time 'sideways'"):
         load_weights(bad)
+
+
+def test_the_cli_offers_exactly_the_modes_the_loader_knows():
+    """The parser lists its choices literally (no torch import for --help); they must not drift from the loader's."""
+    from rgbde.cli.main import build_parser
+    from rgbde.learn.test_time import TEST_TIME_MODES
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    mode = next(a for a in sub.choices["test-time"]._actions if a.dest == "mode")
+    assert tuple(mode.choices) == TEST_TIME_MODES

@@ -66,18 +66,12 @@ class FlipAveraged(nn.Module):
         self.views = tuple(tuple(v) for v in views)
         self.register_buffer("signs", torch.from_numpy(np.stack([view_signs(v) for v in self.views])),
                              persistent=False)
-        for name in ("input_keys", "input_size"):
-            if hasattr(net, name):
-                setattr(self, name, getattr(net, name))
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         n, k = inputs[0].shape[0], len(self.views)
         batched = [torch.cat([torch.flip(x, dims=list(v)) if v else x for v in self.views], 0) for x in inputs]
         y = self.net(*batched).reshape(k, n, -1) * self.signs.to(inputs[0].dtype)[:, None, :]
         return y.mean(0)
-
-    def normalisation(self) -> dict:
-        return self.net.normalisation()
 
 
 def with_test_time(net: nn.Module, mode: str | None) -> nn.Module:
