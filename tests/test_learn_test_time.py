@@ -8,8 +8,8 @@ import torch
 
 from rgbde.errors import InputError
 from rgbde.learn import registry
-from rgbde.learn.augment import MIRROR_LABEL_SIGNS
-from rgbde.learn.test_time import FlipAveraged, view_signs, with_test_time
+from rgbde.learn.augment import DIHEDRAL, MIRROR_LABEL_SIGNS, apply_dihedral, dihedral_label_map
+from rgbde.learn.test_time import TEST_TIME_VIEWS, FlipAveraged, view_signs, with_test_time
 from rgbde.learn.weights import export_onnx, load_weights, read_metadata, save_weights, training_metadata
 
 SIZE = 48
@@ -40,35 +40,64 @@ def test_flip_signs_are_the_label_transforms_of_the_flipped_scenes():
     np.testing.assert_array_equal(view_signs((3,)), MIRROR_LABEL_SIGNS)
 
 
-@pytest.mark.parametrize("mode, views", [("mirror", [(), (3,)]), ("flip4", [(), (3,), (2,), (2, 3)])])
-def test_flip_average_is_the_mean_of_the_views_and_exactly_flip_equivariant(weights, mode, views):
+@pytest.mark.parametrize("mode, n_views", [("mirror", 2), ("flip4", 4), ("d4", 8)])
+def test_view_average_is_the_mean_of_the_views_and_exactly_equivariant(weights, mode, n_views):
     net, _ = load_weights(weights)
     wrapped = with_test_time(net, mode)
     assert isinstance(wrapped, FlipAveraged) and not wrapped.training
     assert with_test_time(net, "none") is net and with_test_time(net, None) is net
+    views = TEST_TIME_VIEWS[mode]
+    assert len(set(views)) == n_views and views[0] == (False, False, False)
     x = _inputs()
     with torch.no_grad():
-        ref = sum(net(torch.flip(x, dims=list(v)) if v else x) * torch.from_numpy(view_signs(v))
-                  for v in views) / len(views)
+        # Each view's delta mapped back by L^T (row vectors: y @ L).
+        ref = sum(net(apply_dihedral(x, v)) @ torch.from_numpy(dihedral_label_map(v)) for v in views) / len(views)
         got = wrapped(x)
     torch.testing.assert_close(got, ref, atol=1e-6, rtol=0)
-    # The averaged predictor maps each flipped input to the flipped label, whatever the net:
+    # The averaged predictor maps each transformed input to the transformed label, whatever the net:
     # the property the bare net only approximates.
     for v in views[1:]:
-        signs = torch.from_numpy(view_signs(v))
+        L = torch.from_numpy(dihedral_label_map(v))
         with torch.no_grad():
-            flipped = wrapped(torch.flip(x, dims=list(v)))
-            bare_gap = net(torch.flip(x, dims=list(v))) - net(x) * signs
-        torch.testing.assert_close(flipped, got * signs, atol=1e-6, rtol=0)
+            moved = wrapped(apply_dihedral(x, v))
+            bare_gap = net(apply_dihedral(x, v)) - net(x) @ L.T
+        torch.testing.assert_close(moved, got @ L.T, atol=1e-6, rtol=0)
         assert float(bare_gap.abs().max()) > 1e-3  # a random net is not equivariant
     with pytest.raises(ValueError, match="unknown test-time mode"):
         with_test_time(net, "sideways")
 
 
+def test_flip_views_are_the_diagonal_maps_of_view_signs():
+    for dims, v in (((3,), (False, True, False)), ((2,), (False, False, True)), ((2, 3), (False, True, True))):
+        np.testing.assert_array_equal(dihedral_label_map(v), np.diag(view_signs(dims)))
+        x = _inputs(1)
+        torch.testing.assert_close(apply_dihedral(x, v), torch.flip(x, dims=list(dims)))
+    assert set(TEST_TIME_VIEWS["flip4"]) < set(TEST_TIME_VIEWS["d4"]) == set(DIHEDRAL)
+
+
+def _check_backends_and_export(path, model, onnx_path):
+    """Both tracker backends run ``model`` (the wrapped net of ``path``); so does its ONNX export, at batch 3 too."""
+    import onnxruntime as ort
+
+    from rgbde.track.backends import load_net
+
+    x = _inputs(1, seed=3)
+    with torch.no_grad():
+        want = model(x).numpy()[0]
+    for backend in ("torch", "onnx"):
+        net, _ = load_net(path, "event", backend=backend, threads=1)
+        np.testing.assert_allclose(net(x.numpy()), want, atol=1e-4)
+    assert export_onnx(path, onnx_path)["max_abs_diff"] < 1e-4
+    x3 = _inputs(3, seed=4)  # the exported views follow the batch size (traced with 2)
+    got3 = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"]).run(
+        None, {"spikes": x3.numpy()})[0]
+    with torch.no_grad():
+        np.testing.assert_allclose(got3, model(x3).numpy(), atol=1e-4)
+
+
 def test_the_cli_sets_the_mode_and_validation_onnx_and_the_tracker_follow_it(weights, tmp_path, capsys):
     from rgbde.cli.main import main
     from rgbde.learn.validate import validate
-    from rgbde.track.backends import load_net
 
     mirror = tmp_path / "mirror.safetensors"
     assert main(["test-time", "event", "--weights", str(weights), "--mode", "flip4", "--out", str(mirror)]) == 0
@@ -79,21 +108,7 @@ def test_the_cli_sets_the_mode_and_validation_onnx_and_the_tracker_follow_it(wei
     original, _ = load_weights(weights)
     for k, v in original.state_dict().items():  # tensors unchanged
         torch.testing.assert_close(bare.state_dict()[k], v, atol=0, rtol=0)
-    x = _inputs(1, seed=3)
-    with torch.no_grad():
-        want = model(x).numpy()[0]
-    # Both tracker backends run the averaged predictor; the ONNX export agrees with PyTorch.
-    for backend in ("torch", "onnx"):
-        net, meta = load_net(mirror, "event", backend=backend, threads=1)
-        np.testing.assert_allclose(net(x.numpy()), want, atol=1e-4)
-    assert export_onnx(mirror, tmp_path / "mirror.onnx")["max_abs_diff"] < 1e-4
-    import onnxruntime as ort  # the exported views follow the batch size (traced with 2)
-
-    x3 = _inputs(3, seed=4)
-    got3 = ort.InferenceSession(str(tmp_path / "mirror.onnx"), providers=["CPUExecutionProvider"]).run(
-        None, {"spikes": x3.numpy()})[0]
-    with torch.no_grad():
-        np.testing.assert_allclose(got3, model(x3).numpy(), atol=1e-4)
+    _check_backends_and_export(mirror, model, tmp_path / "mirror.onnx")
     r = validate("event", samples=2, seed=1, weights=mirror, progress=False)
     assert r["test_time"] == "flip4"
     assert validate("event", samples=2, seed=1, weights=weights, progress=False)["test_time"] == "none"
@@ -103,6 +118,17 @@ def test_the_cli_sets_the_mode_and_validation_onnx_and_the_tracker_follow_it(wei
     assert "test_time" not in read_metadata(plain)
     assert not isinstance(load_weights(plain)[0], FlipAveraged)
     capsys.readouterr()
+
+
+def test_the_d4_mode_runs_the_same_in_both_tracker_backends_and_the_onnx_export(weights, tmp_path):
+    """Quarter turns export as transposes; ONNX agrees with PyTorch, also at another batch size."""
+    from rgbde.cli.main import main
+
+    d4 = tmp_path / "d4.safetensors"
+    assert main(["test-time", "event", "--weights", str(weights), "--mode", "d4", "--out", str(d4)]) == 0
+    model, _ = load_weights(d4)
+    assert len(model.views) == 8
+    _check_backends_and_export(d4, model, tmp_path / "d4.onnx")
 
 
 def test_an_unknown_mode_in_the_metadata_names_the_file(weights, tmp_path):

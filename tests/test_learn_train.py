@@ -253,6 +253,36 @@ def test_mirror_augmented_training_resumes_exactly(data, tmp_path):
         tiny_config(mirror_prob=1.5)
 
 
+def test_dihedral_augmented_norm_loss_training_resumes_exactly_and_validates_with_its_loss(data, tmp_path):
+    from rgbde.learn.losses import per_sample_loss
+    from rgbde.learn.train import ArrayDataset, _split
+    from rgbde.learn.weights import load_weights
+
+    cfg = tiny_config(dihedral=True, loss="norm", epochs=2)
+    train("event", cfg, out=tmp_path / "a", data=data, progress=False)
+    train("event", cfg, out=tmp_path / "b", data=data, progress=False, stop_after_epochs=1)
+    res = train("event", cfg, out=tmp_path / "b", data=data, progress=False)
+    sa, sb = _state(tmp_path / "a"), _state(tmp_path / "b")
+    for k, v in sa["model"].items():
+        torch.testing.assert_close(sb["model"][k], v, atol=1e-6, rtol=0)
+    mse = train("event", tiny_config(dihedral=True, epochs=2), out=tmp_path / "c", data=data, progress=False)
+    assert res.rows[0]["train_loss"] != pytest.approx(mse.rows[0]["train_loss"], rel=1e-3)
+    # The logged validation loss is the norm loss of the best weights on the held-out samples.
+    source = shards.open_datasets([data], kind="event")
+    _, val_idx = _split(len(source), cfg.val_fraction, registry.kind_spec("event").samples_per_background)
+    items = [ArrayDataset(source, val_idx, ("spikes",))[i] for i in range(len(val_idx))]
+    model, meta = load_weights(tmp_path / "b" / "best.safetensors", kind="event")
+    with torch.no_grad():
+        pred = model(torch.stack([x for x, _ in items]))
+    got = float(per_sample_loss("norm", pred.float(), torch.stack([y for _, y in items])).mean())
+    best = min(r["val_loss"] for r in res.rows)
+    assert got == pytest.approx(best, rel=2e-2)  # the file holds float16 weights
+    with pytest.raises(InputError, match="dihedral"):
+        tiny_config(dihedral=True, mirror_prob=0.5)
+    with pytest.raises(InputError, match="loss"):
+        tiny_config(loss="l1")
+
+
 def test_precise_bn_recomputes_the_statistics_of_the_final_weights(data, tmp_path, capsys):
     """Corrupted running statistics are replaced by the average over training batches (the CLI too)."""
     from rgbde.cli.main import main

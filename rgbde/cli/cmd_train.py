@@ -53,16 +53,17 @@ def register(sub) -> None:
     q.add_argument("--out", type=Path, required=True, help="output weights file")
     q.set_defaults(func=run_precise_bn)
 
-    t = sub.add_parser("test-time", help="set how a weights file's net runs at test time (flip averaging)",
+    t = sub.add_parser("test-time", help="set how a weights file's net runs at test time (view averaging)",
                        description="Write a copy of a weights file whose metadata asks for test-time MODE: "
                                    "'mirror' averages the net's delta with its delta for the left-right flipped "
-                                   "input, 'flip4' over the left-right, upside-down and both flips too "
-                                   "(rgbde/learn/test_time.py); 'none' runs the bare net. Validation, the "
+                                   "input, 'flip4' over the left-right, upside-down and both flips too, "
+                                   "'d4' over all eight symmetries of the square crop (flips and quarter "
+                                   "turns; rgbde/learn/test_time.py); 'none' runs the bare net. Validation, the "
                                    "trackers and export follow the file. The tensors are unchanged.")
     t.add_argument("kind", choices=["event", "frame"], help="which network")
     t.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
-    t.add_argument("--mode", choices=["none", "mirror", "flip4"], required=True,
-                   help="test-time mode (passes of the net per input: 1, 2, 4)")
+    t.add_argument("--mode", choices=["none", "mirror", "flip4", "d4"], required=True,
+                   help="test-time mode (passes of the net per input: 1, 2, 4, 8)")
     t.add_argument("--out", type=Path, required=True, help="output weights file (may be --weights itself)")
     t.set_defaults(func=run_test_time)
 

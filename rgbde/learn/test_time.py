@@ -1,4 +1,4 @@
-"""Test-time flip averaging: a net's delta averaged over flipped copies of its input.
+"""Test-time view averaging: a net's delta averaged over flipped (and turned) copies of its input.
 
 Flipping a sample's images left-right (about the crop centre) shows the mirror
 image of the scene, ``M_x = diag(-1, 1, 1)`` in camera axes; flipping them
@@ -14,11 +14,17 @@ only partly correlated, so the average of the predictions mapped back,
 (batched together). The averaged predictor is exactly equivariant to the flips,
 which the bare net only approximates.
 
+The quarter turns about the crop centre (and their mirrors) are valid views
+too: with ``fx = fy`` a quarter turn of the image is the scene turned 90 deg
+about the optical axis (``rgbde.learn.augment.DIHEDRAL``, label map
+``dihedral_label_map``); the four flips are the diagonal members of that group.
+
 Modes (``TEST_TIME_VIEWS``): ``none``; ``mirror`` (identity and left-right,
-2 passes); ``flip4`` (identity, left-right, upside-down and both, 4 passes).
-Measured on 500 fresh event samples (seed 123), event round 10: bare 9.84 mm /
-10.95 deg, mirror 9.53 / 10.40, flip4 9.38 / 10.14; docs/training.md has the
-table over three seeds.
+2 passes); ``flip4`` (identity, left-right, upside-down and both, 4 passes);
+``d4`` (all eight symmetries of the square, 8 passes). Measured on 500 fresh
+event samples (seed 123), event round 10: bare 9.84 mm / 10.95 deg, mirror
+9.53 / 10.40, flip4 9.38 / 10.14; docs/training.md has the tables over three
+seeds.
 
 A weights file asks for a mode in its metadata (``"test_time"``; set by
 ``rgbde test-time``); ``load_weights`` then returns the wrapped net, so
@@ -32,7 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rgbde.learn.augment import MIRROR_LABEL_SIGNS
+from rgbde.learn.augment import DIHEDRAL, MIRROR_LABEL_SIGNS, apply_dihedral, dihedral_label_map
 
 #: Label signs of the scene seen through a flip of the image's width (W) or height (H) axis.
 FLIP_LABEL_SIGNS = {
@@ -40,11 +46,16 @@ FLIP_LABEL_SIGNS = {
     2: np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0], dtype=np.float32),  # H: M_y, (tx, -ty, tz, -rx, ry, -rz)
 }
 
-#: Mode -> the image axes flipped in each view (() is the input itself).
+#: The members of ``DIHEDRAL`` (transpose, flip W, flip H) that are single flips or none.
+IDENTITY, FLIP_W, FLIP_H, FLIP_BOTH = (False, False, False), (False, True, False), (False, False, True), \
+    (False, True, True)
+
+#: Mode -> its views, as elements of ``rgbde.learn.augment.DIHEDRAL`` (the first is the input itself).
 TEST_TIME_VIEWS = {
-    "none": ((),),
-    "mirror": ((), (3,)),
-    "flip4": ((), (3,), (2,), (2, 3)),
+    "none": (IDENTITY,),
+    "mirror": (IDENTITY, FLIP_W),
+    "flip4": (IDENTITY, FLIP_W, FLIP_H, FLIP_BOTH),
+    "d4": DIHEDRAL,
 }
 TEST_TIME_MODES = tuple(TEST_TIME_VIEWS)
 
@@ -58,20 +69,25 @@ def view_signs(dims: tuple) -> np.ndarray:
 
 
 class FlipAveraged(nn.Module):
-    """``net`` with test-time averaging over the flips ``views``; the same inputs (N, C, H, W) and output (N, 6)."""
+    """``net`` averaged over the image ``views`` (``DIHEDRAL`` elements); inputs (N, C, S, S), output (N, 6).
+
+    View ``k`` shows the scene moved by ``L_k`` (label map), so its delta is
+    mapped back by ``L_k^T`` (orthogonal) before the mean.
+    """
 
     def __init__(self, net: nn.Module, views: tuple):
         super().__init__()
         self.net = net
-        self.views = tuple(tuple(v) for v in views)
-        self.register_buffer("signs", torch.from_numpy(np.stack([view_signs(v) for v in self.views])),
+        self.views = tuple(tuple(bool(b) for b in v) for v in views)
+        # Row vectors: y_back = y @ L_k (= L_k^T y).
+        self.register_buffer("maps", torch.from_numpy(np.stack([dihedral_label_map(v) for v in self.views])),
                              persistent=False)
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         n, k = inputs[0].shape[0], len(self.views)
-        batched = [torch.cat([torch.flip(x, dims=list(v)) if v else x for v in self.views], 0) for x in inputs]
-        y = self.net(*batched).reshape(k, n, -1) * self.signs.to(inputs[0].dtype)[:, None, :]
-        return y.mean(0)
+        batched = [torch.cat([apply_dihedral(x, v) if any(v) else x for v in self.views], 0) for x in inputs]
+        y = self.net(*batched).reshape(k, n, -1)
+        return torch.matmul(y, self.maps.to(y.dtype)).mean(0)
 
 
 def with_test_time(net: nn.Module, mode: str | None) -> nn.Module:

@@ -41,7 +41,8 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
-from rgbde.learn.augment import mirror_batch, mirror_flags
+from rgbde.learn.augment import dihedral_batch, dihedral_choices, mirror_batch, mirror_flags
+from rgbde.learn.losses import LOSSES, per_sample_loss
 from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
 
 
@@ -71,6 +72,8 @@ class TrainConfig:
     log_every_steps: int = 50
     init_weights: str = ""  # warm start: a weights file of this kind and input size ("" = fresh init)
     mirror_prob: float = 0.0  # left-right mirror augmentation (rgbde.learn.augment), per training sample
+    dihedral: bool = False  # each training sample through a random one of the square's 8 symmetries
+    loss: str = "mse"  # "mse" (the papers') or "norm" (rgbde.learn.losses); validation loss too
     precise_bn_samples: int = 2048  # recompute BN statistics on this many training samples per epoch (0: off)
     precision: str = "fp32"  # "fp32", or "bf16": the training forward pass under bfloat16 autocast
     dropout: float | None = None  # None: the network's own (the papers' 0.3); else every dropout layer's p
@@ -83,6 +86,10 @@ class TrainConfig:
             raise InputError("lr", f"must be > 0, got {self.lr}")
         if not 0.0 <= self.mirror_prob <= 1.0:
             raise InputError("mirror_prob", f"must lie in [0, 1], got {self.mirror_prob}")
+        if self.dihedral and self.mirror_prob > 0:
+            raise InputError("dihedral", "already includes the mirror; set mirror_prob to 0")
+        if self.loss not in LOSSES:
+            raise InputError("loss", f"must be one of {sorted(LOSSES)}, got {self.loss!r}")
         if self.precision not in PRECISIONS:
             raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got {self.precision!r}")
         if self.dropout is not None and not 0.0 <= self.dropout < 1.0:
@@ -94,7 +101,7 @@ class TrainConfig:
 #: Values of config keys added after a run was started: a stored run without
 #: them ran with these (so it resumes as it began).
 LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0, "precision": "fp32",
-               "dropout": None}
+               "dropout": None, "dihedral": False, "loss": "mse"}
 
 #: Config keys a resumed run may change: speed only, or ``epochs`` (the first E
 #: epochs do not depend on how many follow, so a finished run can be extended).
@@ -274,7 +281,7 @@ def _write_log(path: Path, rows: list[dict]) -> None:
                 w.writerow({k: r[k] for k in LOG_FIELDS})
 
 
-def plot_losses(rows: list[dict], path: Path, title: str) -> None:
+def plot_losses(rows: list[dict], path: Path, title: str, loss: str = "mse") -> None:
     """Train and validation loss per epoch (log scale) into a PNG."""
     import matplotlib
 
@@ -287,7 +294,7 @@ def plot_losses(rows: list[dict], path: Path, title: str) -> None:
     ax.plot(e, [r["val_loss"] for r in rows], "s-", label="validation")
     ax.set_yscale("log")
     ax.set_xlabel("epoch")
-    ax.set_ylabel("MSE (normalised delta)")
+    ax.set_ylabel(f"{'MSE' if loss == 'mse' else 'mean error norm'} (normalised delta)")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
@@ -308,7 +315,7 @@ class RunResult:
     out: Path
 
 
-def _evaluate(model, loader, spec, device, channels_last, dist_: Dist):
+def _evaluate(model, loader, spec, device, channels_last, dist_: Dist, loss: str = "mse"):
     import torch
 
     model.eval()
@@ -321,7 +328,7 @@ def _evaluate(model, loader, spec, device, channels_last, dist_: Dist):
             labels.append(label)
     pred = torch.cat(preds) if preds else torch.zeros(0, 6)
     label = torch.cat(labels) if labels else torch.zeros(0, 6)
-    sq = torch.tensor([float(((pred - label) ** 2).sum()), float(pred.shape[0])], dtype=torch.float64)
+    sq = torch.tensor([float(per_sample_loss(loss, pred, label).sum()), float(pred.shape[0])], dtype=torch.float64)
     from rgbde.learn.metrics import delta_errors
 
     t_mm, r_deg = delta_errors(pred.numpy(), label.numpy(), spec.trans_range_m, spec.rot_range_rad)
@@ -332,7 +339,7 @@ def _evaluate(model, loader, spec, device, channels_last, dist_: Dist):
         dist.all_reduce(sq)
         dist.all_reduce(errs)
     n = max(sq[1].item(), 1.0)
-    return sq[0].item() / (6.0 * n), errs[0].item() / n, errs[1].item() / n
+    return sq[0].item() / n, errs[0].item() / n, errs[1].item() / n
 
 
 def _to(x, device, channels_last):
@@ -487,7 +494,6 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
 
         net = DistributedDataParallel(model)
 
-    loss_fn = torch.nn.MSELoss()
     bf16 = cfg.precision == "bf16"
     epochs_run = 0
     for epoch in range(start_epoch, cfg.epochs):
@@ -510,12 +516,15 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             if cfg.mirror_prob > 0:
                 flags = mirror_flags(label.shape[0], cfg.mirror_prob, cfg.seed, epoch, step, dist_.rank)
                 inputs, label = mirror_batch(inputs, label, flags)
+            if cfg.dihedral:
+                inputs, label = dihedral_batch(inputs, label,
+                                               dihedral_choices(label.shape[0], cfg.seed, epoch, step, dist_.rank))
             inputs = [_to(x, device, cfg.channels_last) for x in inputs]
             label = label.to(device)
             optimiser.zero_grad(set_to_none=True)
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
                 prediction = net(*inputs)
-            loss = loss_fn(prediction.float(), label)
+            loss = per_sample_loss(cfg.loss, prediction.float(), label).mean()
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * label.shape[0]
@@ -537,7 +546,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                                                      epoch), device=device, channels_last=cfg.channels_last)
         lr = optimiser.param_groups[0]["lr"]
         scheduler.step()
-        val_loss, t_mm, r_deg = _evaluate(model, val_loader, spec, device, cfg.channels_last, dist_)
+        val_loss, t_mm, r_deg = _evaluate(model, val_loader, spec, device, cfg.channels_last, dist_, cfg.loss)
         row = {"epoch": epoch + 1, "lr": lr, "train_loss": train_loss[0].item() / max(train_loss[1].item(), 1),
                "val_loss": val_loss, "val_trans_err_mm": t_mm, "val_rot_err_deg": r_deg,
                "epoch_seconds": round(seconds, 2),
@@ -560,7 +569,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                          "scheduler": scheduler.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
                          "rows": rows, "rng": _rng_state(), "run": run_meta}, last)
             _write_log(out / "log.csv", rows)
-            plot_losses(rows, out / "loss.png", f"{kind} net, {cfg.data_scale} config")
+            plot_losses(rows, out / "loss.png", f"{kind} net, {cfg.data_scale} config", cfg.loss)
             print(f"epoch {epoch + 1}: train {row['train_loss']:.5f}  val {val_loss:.5f}  "
                   f"({t_mm:.1f} mm, {r_deg:.2f} deg)  {row['train_samples_per_s']:.1f} samples/s", flush=True)
         if dist_.world > 1:
