@@ -120,6 +120,8 @@ def dihedral_batch(inputs, label, choices: np.ndarray):
     import torch
 
     choices = np.asarray(choices, dtype=np.int64)
+    if not choices.any():
+        return inputs, label
     out = [x.clone() for x in inputs]
     label = label.clone()
     for k in np.unique(choices):

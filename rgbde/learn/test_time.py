@@ -38,13 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rgbde.learn.augment import DIHEDRAL, MIRROR_LABEL_SIGNS, apply_dihedral, dihedral_label_map
-
-#: Label signs of the scene seen through a flip of the image's width (W) or height (H) axis.
-FLIP_LABEL_SIGNS = {
-    3: MIRROR_LABEL_SIGNS,                                             # W: M_x, (-tx, ty, tz, rx, -ry, -rz)
-    2: np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0], dtype=np.float32),  # H: M_y, (tx, -ty, tz, -rx, ry, -rz)
-}
+from rgbde.learn.augment import DIHEDRAL, apply_dihedral, dihedral_label_map
 
 #: The members of ``DIHEDRAL`` (transpose, flip W, flip H) that are single flips or none.
 IDENTITY, FLIP_W, FLIP_H, FLIP_BOTH = (False, False, False), (False, True, False), (False, False, True), \
@@ -61,11 +55,11 @@ TEST_TIME_MODES = tuple(TEST_TIME_VIEWS)
 
 
 def view_signs(dims: tuple) -> np.ndarray:
-    """(6,) label signs of the view that flips the image axes ``dims`` (products of the single flips)."""
-    signs = np.ones(6, dtype=np.float32)
-    for d in dims:
-        signs = signs * FLIP_LABEL_SIGNS[d]
-    return signs
+    """(6,) label signs of the view that flips the tensor axes ``dims`` (3: width, 2: height; the diagonal maps).
+
+    Left-right ``(-tx, ty, tz, rx, -ry, -rz)``, upside down ``(tx, -ty, tz, -rx, ry, -rz)``.
+    """
+    return np.diag(dihedral_label_map((False, 3 in dims, 2 in dims))).copy()
 
 
 class FlipAveraged(nn.Module):

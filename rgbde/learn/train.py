@@ -328,7 +328,8 @@ def _evaluate(model, loader, spec, device, channels_last, dist_: Dist, loss: str
             labels.append(label)
     pred = torch.cat(preds) if preds else torch.zeros(0, 6)
     label = torch.cat(labels) if labels else torch.zeros(0, 6)
-    sq = torch.tensor([float(per_sample_loss(loss, pred, label).sum()), float(pred.shape[0])], dtype=torch.float64)
+    total = torch.tensor([float(per_sample_loss(loss, pred, label).sum()), float(pred.shape[0])],
+                         dtype=torch.float64)
     from rgbde.learn.metrics import delta_errors
 
     t_mm, r_deg = delta_errors(pred.numpy(), label.numpy(), spec.trans_range_m, spec.rot_range_rad)
@@ -336,10 +337,10 @@ def _evaluate(model, loader, spec, device, channels_last, dist_: Dist, loss: str
     if dist_.world > 1:
         import torch.distributed as dist
 
-        dist.all_reduce(sq)
+        dist.all_reduce(total)
         dist.all_reduce(errs)
-    n = max(sq[1].item(), 1.0)
-    return sq[0].item() / n, errs[0].item() / n, errs[1].item() / n
+    n = max(total[1].item(), 1.0)
+    return total[0].item() / n, errs[0].item() / n, errs[1].item() / n
 
 
 def _to(x, device, channels_last):
