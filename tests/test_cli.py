@@ -74,3 +74,13 @@ def test_paper_scale_script_is_valid_bash():
     script = Path(__file__).resolve().parents[1] / "scripts" / "train_paper_scale.sh"
     assert subprocess.run(["bash", "-n", str(script)], capture_output=True).returncode == 0
     assert "usage" in subprocess.run(["bash", str(script)], capture_output=True, text=True).stderr
+
+
+def test_evaluate_takes_every_sequence_given():
+    from pathlib import Path
+
+    parser = build_parser()
+    listed = parser.parse_args(["evaluate", "--data", "a.h5", "b.h5", "--out", "r"])
+    repeated = parser.parse_args(["evaluate", "--data", "a.h5", "--data", "b.h5", "--data", "c", "--out", "r"])
+    assert listed.data == [Path("a.h5"), Path("b.h5")]
+    assert repeated.data == [Path("a.h5"), Path("b.h5"), Path("c")]

@@ -23,7 +23,9 @@ def register(sub) -> None:
         "error > 3 cm or a rotation error > 20 deg, then a reset to ground truth; frame rates by "
         "down-sampling; events always over the 33 ms before each frame.",
     )
-    p.add_argument("--data", type=Path, nargs="+", required=True, help="sequences (.h5 or paper-layout folders)")
+    # extend: `--data a.h5 b.h5` and `--data a.h5 --data b.h5` both evaluate both (a plain nargs="+" keeps the last).
+    p.add_argument("--data", type=Path, nargs="+", action="extend", required=True,
+                   help="sequences (.h5 or paper-layout folders); repeat or list several")
     p.add_argument("--trackers", type=_trackers, default=["frame", "cascade", "icp"],
                    help="comma-separated: frame, event, cascade, icp")
     p.add_argument("--fps", type=lambda s: [int(x) for x in s.split(",")], default=[30, 15, 10],
