@@ -84,3 +84,18 @@ def test_evaluate_takes_every_sequence_given():
     repeated = parser.parse_args(["evaluate", "--data", "a.h5", "--data", "b.h5", "--data", "c", "--out", "r"])
     assert listed.data == [Path("a.h5"), Path("b.h5")]
     assert repeated.data == [Path("a.h5"), Path("b.h5"), Path("c")]
+
+
+def test_simulate_no_progress_silences_the_bar_not_the_data(tmp_path, capsys):
+    from rgbde.io import load_sequence
+
+    args = ["simulate", "sequence", "--seconds", "0.05", "--rgb-scale", "0.25", "--seed", "3"]
+    assert main(args + ["--out", str(tmp_path / "bar.h5")]) == 0
+    assert "simulating" in capsys.readouterr().err
+    assert main(args + ["--no-progress", "--out", str(tmp_path / "quiet.h5")]) == 0
+    assert "simulating" not in capsys.readouterr().err
+    with load_sequence(tmp_path / "bar.h5") as a, load_sequence(tmp_path / "quiet.h5") as b:
+        assert len(a.event_array()) > 0
+        np.testing.assert_array_equal(a.event_array(), b.event_array())
+        np.testing.assert_array_equal(np.asarray(a.depth), np.asarray(b.depth))
+        np.testing.assert_array_equal(a.T_rgb_obj, b.T_rgb_obj)

@@ -45,6 +45,7 @@ def register(sub) -> None:
                        help="sway the background horizontally (sinusoid, 2 s period) with this peak speed in "
                             "event-camera pixels per second: clutter that fires events (default 0: static)")
         q.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+        q.add_argument("--no-progress", action="store_true", help="no progress bar (batch jobs, logs)")
         q.add_argument("--out", type=Path, required=True,
                        help="output: a .h5 file (our layout) or a folder (the paper's layout)")
         q.set_defaults(func=run)
@@ -64,14 +65,15 @@ def run(args: argparse.Namespace) -> int:
     trajectory = None if args.trajectory == "random" else load_trajectory(args.trajectory)
     out = Path(args.out)
     if out.suffix.lower() in (".h5", ".hdf5"):
-        path = simulate_sequence(out, config, trajectory=trajectory, overwrite=args.overwrite)
+        path = simulate_sequence(out, config, trajectory=trajectory, overwrite=args.overwrite,
+                                 progress=not args.no_progress)
     else:
-        path = _simulate_paper_layout(out, config, trajectory, args.overwrite)
+        path = _simulate_paper_layout(out, config, trajectory, args.overwrite, progress=not args.no_progress)
     print(f"wrote {path}")
     return 0
 
 
-def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool) -> Path:
+def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool, *, progress: bool = True) -> Path:
     """Simulate into a temporary .h5 beside OUT, then write the paper's folder layout."""
     import os
 
@@ -83,7 +85,7 @@ def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool) -> Pa
         raise InputError(out, "exists and is not empty; pass --overwrite to replace it")
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}.h5")
     try:
-        simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True)
+        simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True, progress=progress)
         with load_sequence(tmp) as seq:
             save_sequence(seq, out, layout="paper", overwrite=overwrite)
     finally:
