@@ -60,6 +60,30 @@ def test_existing_valid_shards_are_skipped_and_bad_ones_redone(reference, tmp_pa
     assert bad.read_bytes() == (reference / bad.name).read_bytes()
 
 
+def _as_rendering_version_1(path):
+    """Rewrite a shard as an older rgbde wrote it: same arrays, no ``rendering`` key."""
+    header, arrays = shards.load_shard(path)
+    header = {k: v for k, v in header.items() if k not in ("rendering", "arrays", "sha256", "format")}
+    path.write_bytes(shards.encode_shard(header, {k: np.array(v) for k, v in arrays.items()}))
+
+
+def test_shards_of_an_older_rendering_are_redone_on_resume(reference, tmp_path):
+    _write(tmp_path, which=[0])
+    old = tmp_path / "event-00000-of-00002.shard"
+    _as_rendering_version_1(old)
+    assert "rendering" not in shards.read_header(old)[0]
+    _write(tmp_path)
+    assert old.read_bytes() == (reference / old.name).read_bytes()
+    assert shards.read_header(old)[0]["rendering"] == shards.RENDERING_VERSION
+
+
+def test_folders_of_different_renderings_train_together(reference, tmp_path):
+    _write(tmp_path, seed=6)
+    for p in tmp_path.glob("*.shard"):
+        _as_rendering_version_1(p)
+    both = shards.open_datasets([reference, tmp_path], kind="event", check_hash=True)
+    assert len(both) == 12
+
 def test_existing_frame_shards_are_skipped(tmp_path):
     """The RGB-D config holds tuples (ranges), which the JSON header stores as lists: still a match."""
     from rgbde.learn import frame_samples as fs

@@ -346,3 +346,88 @@ def test_mesh_arrays_are_read_only_copies():
     assert mesh.vertices[0, 0] != 99.0
     with pytest.raises(ValueError):
         mesh.vertices[0, 0] = 1.0
+
+
+# ---------------------------------------------------------- back-face culling
+
+
+def cube(side_m: float, *, outward: bool = True) -> "Mesh":
+    """A cube of ``side_m`` centred on the origin, 24 vertices (split per face, as OBJ seams do)."""
+    h = side_m / 2.0
+    vertices, faces = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            u, v = [a for a in range(3) if a != axis]
+            quad = []
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = np.zeros(3)
+                p[axis], p[u], p[v] = sign * h, a * h, b * h
+                quad.append(p)
+            quad = np.array(quad)
+            k = len(vertices)
+            tri = [[k, k + 1, k + 2], [k, k + 2, k + 3]]
+            normal = np.cross(quad[1] - quad[0], quad[2] - quad[0])
+            if (normal[axis] * sign > 0) != outward:
+                tri = [t[::-1] for t in tri]
+            vertices.extend(quad)
+            faces.extend(tri)
+    return make_mesh(np.array(vertices), np.array(faces))
+
+
+def test_closedness_of_solids_and_open_surfaces():
+    from rgbde.assets import default_object
+
+    assert cube(0.1).is_closed
+    assert default_object().mesh.is_closed  # closed once its texture-seam vertices merge
+    assert not cube(0.1, outward=False).is_closed  # a solid, but wound inward
+    assert not square(0.1).is_closed
+    open_box = cube(0.1)
+    assert not make_mesh(open_box.vertices, open_box.faces[:-2]).is_closed  # one side missing
+    centre, radius = cube(0.1).bounding_sphere
+    np.testing.assert_allclose(centre, 0.0, atol=1e-7)
+    assert radius == pytest.approx(0.05 * np.sqrt(3), rel=1e-6)
+
+
+def test_culling_closed_meshes_keeps_the_image(renderer):
+    """Culled and unculled renders of the duck agree but for seam pixels at the silhouette."""
+    from rgbde.assets import default_object
+
+    duck = default_object().mesh
+    plain = Renderer(cull_closed=False)
+    rng = np.random.default_rng(3)
+    differing = []
+    for _ in range(40):
+        T = make_pose(matrix_from_rotvec(rng.normal(size=3)), [0.0, 0.0, rng.uniform(0.45, 0.8)])
+        a, b = renderer.render(duck, T, CAMERA), plain.render(duck, T, CAMERA)
+        diff = (np.abs(a.rgb.astype(int) - b.rgb.astype(int)).max(axis=2) > 1) | (a.mask != b.mask)
+        differing.append(int(diff.sum()))
+        assert a.mask.sum() > 500
+    plain.release()
+    assert max(differing) <= 4  # pixels of ~2,000 on the object
+    assert sum(differing) <= 20
+
+
+def test_camera_inside_a_closed_mesh_sees_its_walls(renderer):
+    """A closed mesh cut by the near plane is drawn whole: culling would leave the view empty."""
+    T = make_pose(np.eye(3), [0.0, 0.0, 0.0])  # camera at the cube's centre
+    out = renderer.render(cube(1.0), T, CAMERA)
+    assert out.mask.all()
+    np.testing.assert_allclose(out.depth[CAMERA.height // 2, CAMERA.width // 2], 0.5, atol=1e-3)
+    # From outside, the same cube is culled and still shows its front face at the right depth.
+    T = make_pose(np.eye(3), [0.0, 0.0, 2.0])
+    out = renderer.render(cube(1.0), T, CAMERA)
+    assert renderer._culls(renderer.upload(cube(1.0)), T) is True
+    np.testing.assert_allclose(out.depth[out.mask].min(), 1.5, atol=1e-3)
+
+
+def test_back_faces_of_closed_meshes_are_skipped(renderer):
+    """A square that faces away, marked closed, disappears; unmarked (an open surface) it is drawn."""
+    T = make_pose(np.eye(3), [0.0, 0.0, 1.0])
+    away = square(0.4, facing_camera=False)
+    assert renderer.render(away, T, CAMERA).mask.sum() > 1000
+    marked = square(0.4, facing_camera=False)
+    marked.__dict__["is_closed"] = True  # as if it bounded a solid: its outside faces away
+    assert renderer.render(marked, T, CAMERA).mask.sum() == 0
+    facing = square(0.4)
+    facing.__dict__["is_closed"] = True
+    assert renderer.render(facing, T, CAMERA).mask.sum() > 1000

@@ -3,7 +3,9 @@
 Times ``Renderer.render`` of the default duck (4,212 triangles) at the sizes the
 pipeline uses: a DAVIS346 frame (346x260), a network crop (184x184, rendered
 straight through the crop camera) and a 1280x720 colour frame, with and
-without a background photo plane. pyrender is timed on the same frames as a
+without a background photo plane, each also with back-face culling off
+(``Renderer(cull_closed=False)``: every triangle drawn, as rgbde did before it
+culled closed meshes) in the same run. pyrender is timed on the same frames as a
 peer when it is importable; it is not a dependency of rgbde.
 """
 
@@ -37,7 +39,7 @@ def bench_render(repeats: int = 50, warmup: int = 5) -> dict:
     Returns:
         ``{"gl_renderer": str, "gl_version": str, "triangles": int,
         "repeats": int, "rows": [{"case", "width", "height", "background",
-        "median_ms", "p90_ms"}, ...], "peers": {"pyrender": {"available": bool,
+        "median_ms", "p90_ms", "all_triangles_median_ms"}, ...], "peers": {"pyrender": {"available": bool,
         "reason" or "rows": ...}}}``.
     """
     from rgbde.assets import background_photo, default_object
@@ -45,6 +47,7 @@ def bench_render(repeats: int = 50, warmup: int = 5) -> dict:
 
     duck = default_object()
     renderer = Renderer()
+    unculled = Renderer(cull_closed=False)
     T = bench_pose()
     crop_camera = box_crop(RGB_CAMERA, T, duck.diameter_m).camera(RGB_CAMERA, CROP_SIZE)
     background = Background(background_photo("coffee"), BACKGROUND_Z_M)
@@ -57,8 +60,13 @@ def bench_render(repeats: int = 50, warmup: int = 5) -> dict:
     ]
     rows = []
     for name, camera, bg in cases:
-        times = _time(lambda: renderer.render(duck.mesh, T, camera, background=bg), repeats, warmup)
-        rows.append(_row(name, camera, bg is not None, times))
+        # Interleaved, so that load on a shared machine hits both alike.
+        times, all_triangles = _time_interleaved(
+            [lambda: renderer.render(duck.mesh, T, camera, background=bg),
+             lambda: unculled.render(duck.mesh, T, camera, background=bg)], repeats, warmup)
+        rows.append(_row(name, camera, bg is not None, times)
+                    | {"all_triangles_median_ms": float(np.median(all_triangles) * 1e3)})
+    unculled.release()
     return {
         "gl_renderer": renderer.gl_renderer,
         "gl_version": str(renderer.ctx.info["GL_VERSION"]),
@@ -86,6 +94,20 @@ def _time(render, repeats: int, warmup: int) -> np.ndarray:
         render()
         times[i] = time.perf_counter() - start
     return times
+
+
+def _time_interleaved(renders, repeats: int, warmup: int) -> list[np.ndarray]:
+    """(repeats,) seconds per call of each of ``renders``, called in turn."""
+    for _ in range(warmup):
+        for render in renders:
+            render()
+    times = np.empty((len(renders), repeats))
+    for i in range(repeats):
+        for k, render in enumerate(renders):
+            start = time.perf_counter()
+            render()
+            times[k, i] = time.perf_counter() - start
+    return list(times)
 
 
 def _row(case: str, camera: CameraModel, background: bool, times_s: np.ndarray) -> dict:

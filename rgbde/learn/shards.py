@@ -10,11 +10,17 @@ scheduler makes it, and the shards of one dataset need no coordinator.
 Shard file ``<kind>-<K:05d>-of-<M:05d>.shard``: the magic ``RGBDESH1``, an
 8-byte little-endian header length, a JSON header (sorted keys: kind, seed,
 sizes, data config, array layout, per-array statistics, SHA-256 of the
-payload), then each array C-ordered at a 64-byte aligned offset. Arrays are
+payload, the generator's ``rendering`` version), then each array C-ordered at a 64-byte aligned offset. Arrays are
 stacked samples: the kind's input keys (float16) and ``label`` ((n, 6)
 float32). Files are written to a temporary sibling and renamed (atomic); an
 existing shard that validates is skipped, so a killed job resumes where it
 stopped. Reading memory-maps the arrays.
+
+``RENDERING_VERSION`` names how the samples' images were rendered; a shard
+written by another version (or, lacking the key, by version 1) is regenerated
+on resume, so a finished folder holds the bytes this code makes. Folders of
+different versions still read and train together: the samples follow the same
+distribution.
 """
 
 from __future__ import annotations
@@ -34,6 +40,8 @@ from rgbde.learn import registry
 
 MAGIC = b"RGBDESH1"
 FORMAT_VERSION = 1
+#: 1: every triangle drawn; 2: back faces of closed meshes culled (``rgbde.render.renderer``).
+RENDERING_VERSION = 2
 ALIGN = 64
 BACKGROUND_STREAM = 0x42470000  # distinguishes background seeds from sample seeds
 _NAME = re.compile(r"^(?P<kind>[a-z]+)-(?P<k>\d{5})-of-(?P<m>\d{5})\.shard$")
@@ -211,6 +219,7 @@ def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards:
         "count": stop - start,
         # As the JSON header stores it (tuples become lists), so an existing shard's config compares equal.
         "config": registry.config_as_stored(cfg),
+        "rendering": RENDERING_VERSION,
     }
 
 
@@ -230,7 +239,7 @@ def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int
     if path.exists():
         try:
             validate_shard(path, expect={k: header[k] for k in ("kind", "seed", "n_total", "shard", "num_shards",
-                                                                   "config")})
+                                                                   "config", "rendering")})
             return path, False
         except InputError:
             pass  # regenerate below

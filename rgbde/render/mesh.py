@@ -78,6 +78,45 @@ class Mesh:
         hull = _hull_points(self.vertices.astype(np.float64))
         return float(pdist(hull).max()) if len(hull) > 1 else 0.0
 
+    @cached_property
+    def is_closed(self) -> bool:
+        """True if the triangles bound a solid with outward winding.
+
+        That is: once vertices at the same position are merged (OBJ splits them
+        at texture seams), every edge is shared by exactly two triangles that
+        run along it in opposite directions, and the enclosed signed volume is
+        positive. Such a surface is only ever seen from outside through front
+        faces (counter-clockwise on screen), so a renderer may skip its back
+        faces; a plane or an open box is not closed.
+        """
+        v = self.vertices.astype(np.float64)
+        f = self.faces.astype(np.int64)
+        if len(f) < 4:
+            return False
+        _, position_id = np.unique(v, axis=0, return_inverse=True)
+        f = position_id.ravel()[f]
+        directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        if np.any(directed[:, 0] == directed[:, 1]):
+            return False  # a degenerate triangle (two corners merged)
+        # Closed and consistently wound <=> each directed edge appears once and its reverse once.
+        forward = np.unique(directed, axis=0, return_counts=True)
+        if forward[1].max() != 1:
+            return False
+        reverse = np.unique(directed[:, ::-1], axis=0)
+        if len(reverse) != len(forward[0]) or not np.array_equal(reverse, forward[0]):
+            return False
+        a, b, c = v[self.faces[:, 0]], v[self.faces[:, 1]], v[self.faces[:, 2]]
+        return bool(np.einsum("ij,ij->", a, np.cross(b, c)) > 0.0)  # six times the signed volume
+
+    @cached_property
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """``(centre (3,) float64 [m], radius [m])``: the bounding box centre and the farthest vertex from it."""
+        v = self.vertices.astype(np.float64)
+        if len(v) == 0:
+            return np.zeros(3), 0.0
+        centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        return centre, float(np.linalg.norm(v - centre, axis=1).max())
+
 
 def make_mesh(
     vertices: np.ndarray,

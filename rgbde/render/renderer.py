@@ -23,6 +23,15 @@ the light) and the albedo comes from the texture (sampled at the UVs), else the
 vertex colours, else ``DEFAULT_ALBEDO`` grey. Lighting is two-sided: a triangle
 seen from its back (clockwise on screen) is lit with its normal reversed, so
 open meshes such as planes shade the same from either side.
+
+Back faces of closed meshes (``Mesh.is_closed``: a solid with outward winding)
+are culled, as pyrender and most engines do: they are never visible from
+outside, and with llvmpipe the per-triangle work dominates a frame, so
+culling halves its cost. Where back faces would win the depth test against
+the front faces they meet at the silhouette (a one-pixel seam at grazing
+angles) the culled image shows the front surface or the background instead.
+A closed mesh that reaches in front of the near plane is drawn without
+culling, so a camera inside or cutting into it still sees the inner walls.
 """
 
 from __future__ import annotations
@@ -210,6 +219,8 @@ class GpuMesh:
         self.texture = _upload_texture(ctx, mesh.texture, repeat=True) if mesh.texture is not None else None
         self.albedo_source = 2 if self.texture is not None else (1 if mesh.colors is not None else 0)
         self.num_triangles = mesh.num_triangles
+        self.closed = mesh.is_closed
+        self.bounding_centre, self.bounding_radius = mesh.bounding_sphere
         self._released = False
 
     def release(self) -> None:
@@ -240,13 +251,17 @@ class Renderer:
     Args:
         near_m, far_m: clipping planes [m]; surfaces outside are not drawn.
         max_framebuffers: how many image sizes keep a framebuffer.
+        cull_closed: skip the back faces of closed meshes (see the module
+            docstring); False draws every triangle of every mesh.
     """
 
-    def __init__(self, *, near_m: float = 0.01, far_m: float = 20.0, max_framebuffers: int = 8):
+    def __init__(self, *, near_m: float = 0.01, far_m: float = 20.0, max_framebuffers: int = 8,
+                 cull_closed: bool = True):
         if not 0.0 < near_m < far_m:
             raise InputError("near_m/far_m", f"need 0 < near_m < far_m, got {near_m}, {far_m}")
         self.near_m = float(near_m)
         self.far_m = float(far_m)
+        self.cull_closed = bool(cull_closed)
         self.ctx = get_context()
         self._mesh_program = self.ctx.program(vertex_shader=_MESH_VERTEX_SHADER, fragment_shader=_MESH_FRAGMENT_SHADER)
         self._bg_program = self.ctx.program(
@@ -371,6 +386,9 @@ class Renderer:
         self.ctx.enable_only(self.ctx.DEPTH_TEST)  # no culling, no blending
         if background is not None:
             self._draw_background(background, P)
+        if self._culls(gpu, T):
+            # OpenGL's default front face is counter-clockwise in window axes: the outside here.
+            self.ctx.enable_only(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE)
 
         prog = self._mesh_program
         prog["u_clip_obj"].write(_gl_matrix(P @ flip_cv_gl(T)))
@@ -385,6 +403,15 @@ class Renderer:
             gpu.texture.use(location=0)
         gpu.vao.render()
         return _read_back(fbo, camera.width, camera.height)
+
+    def _culls(self, gpu: GpuMesh, T: np.ndarray) -> bool:
+        """Whether to skip back faces: a closed mesh wholly beyond the near plane."""
+        if not (self.cull_closed and gpu.closed):
+            return False
+        centre_z = float(T[2, :3] @ gpu.bounding_centre + T[2, 3])
+        # Rotations keep lengths; the inverse-transpose in render allows non-rigid T, so scale the radius.
+        stretch = float(np.linalg.norm(T[:3, :3], ord=2))
+        return centre_z - stretch * gpu.bounding_radius > self.near_m
 
     def render_crop(
         self,
