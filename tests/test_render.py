@@ -431,3 +431,17 @@ def test_back_faces_of_closed_meshes_are_skipped(renderer):
     facing = square(0.4)
     facing.__dict__["is_closed"] = True
     assert renderer.render(facing, T, CAMERA).mask.sum() > 1000
+
+
+def test_mirrored_pose_of_a_closed_mesh_is_drawn_whole(renderer):
+    """A reflection flips the winding on screen; culling then would hide the visible side."""
+    mirror = make_pose(np.diag([-1.0, 1.0, 1.0]) @ matrix_from_rotvec([0.3, 0.5, 0.1]), [0.0, 0.0, 2.0])
+    box = cube(0.6)
+    assert not renderer._culls(renderer.upload(box), mirror)
+    out = renderer.render(box, mirror, CAMERA)
+    plain = Renderer(cull_closed=False)
+    reference = plain.render(box, mirror, CAMERA)
+    plain.release()
+    assert out.mask.sum() > 1000
+    # Culled, the near faces would vanish and the far walls show through: depth tells them apart.
+    np.testing.assert_allclose(out.depth, reference.depth, atol=1e-4)

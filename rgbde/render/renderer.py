@@ -31,7 +31,9 @@ culling halves its cost. Where back faces would win the depth test against
 the front faces they meet at the silhouette (a one-pixel seam at grazing
 angles) the culled image shows the front surface or the background instead.
 A closed mesh that reaches in front of the near plane is drawn without
-culling, so a camera inside or cutting into it still sees the inner walls.
+culling, so a camera inside or cutting into it still sees the inner walls;
+so is one under a mirroring transform (negative determinant), which turns
+its outside clockwise on screen.
 """
 
 from __future__ import annotations
@@ -405,9 +407,11 @@ class Renderer:
         return _read_back(fbo, camera.width, camera.height)
 
     def _culls(self, gpu: GpuMesh, T: np.ndarray) -> bool:
-        """Whether to skip back faces: a closed mesh wholly beyond the near plane."""
+        """Whether to skip back faces: a closed mesh wholly beyond the near plane, not mirrored."""
         if not (self.cull_closed and gpu.closed):
             return False
+        if np.linalg.det(T[:3, :3]) <= 0.0:
+            return False  # a reflection turns the outside clockwise on screen
         centre_z = float(T[2, :3] @ gpu.bounding_centre + T[2, 3])
         # Rotations keep lengths; the inverse-transpose in render allows non-rigid T, so scale the radius.
         stretch = float(np.linalg.norm(T[:3, :3], ord=2))
