@@ -410,11 +410,12 @@ class Renderer:
         """Whether to skip back faces: a closed mesh wholly beyond the near plane, not mirrored."""
         if not (self.cull_closed and gpu.closed):
             return False
-        if np.linalg.det(T[:3, :3]) <= 0.0:
+        (a, b, c), (d, e, f), (g, h, i) = T[:3, :3].tolist()  # plain floats: this runs every frame
+        if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) <= 0.0:
             return False  # a reflection turns the outside clockwise on screen
         centre_z = float(T[2, :3] @ gpu.bounding_centre + T[2, 3])
-        # Rotations keep lengths; the inverse-transpose in render allows non-rigid T, so scale the radius.
-        stretch = float(np.linalg.norm(T[:3, :3], ord=2))
+        # render allows non-rigid T: bound its stretch by the Frobenius norm (sqrt(3) for a rotation).
+        stretch = (a * a + b * b + c * c + d * d + e * e + f * f + g * g + h * h + i * i) ** 0.5
         return centre_z - stretch * gpu.bounding_radius > self.near_m
 
     def render_crop(
