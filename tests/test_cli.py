@@ -99,3 +99,14 @@ def test_simulate_no_progress_silences_the_bar_not_the_data(tmp_path, capsys):
         np.testing.assert_array_equal(a.event_array(), b.event_array())
         np.testing.assert_array_equal(np.asarray(a.depth), np.asarray(b.depth))
         np.testing.assert_array_equal(a.T_rgb_obj, b.T_rgb_obj)
+
+
+def test_bench_text_output_spreads_table_rows_over_lines(capsys):
+    from rgbde.cli.cmd_bench import _print_flat
+
+    _print_flat({"rows": [{"case": "event frame", "median_ms": 1.25}, {"case": "crop", "median_ms": 2.5}],
+                 "peers": {"pyrender": {"available": False}}, "tags": ["a", "b"]})
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == ["rows[0].case", "rows[0].median_ms", "rows[1].case",
+                                                  "rows[1].median_ms", "peers.pyrender.available", "tags"]
+    assert lines[1].split()[1] == "1.250" and lines[2].split(None, 1)[1] == "crop"

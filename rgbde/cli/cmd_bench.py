@@ -106,6 +106,10 @@ def _print_flat(d: dict, prefix: str = "") -> None:
     for key, value in d.items():
         if isinstance(value, dict):
             _print_flat(value, prefix + key + ".")
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            # Table rows (render cases, peers): one line per field, not one long repr.
+            for i, row in enumerate(value):
+                _print_flat(row, f"{prefix}{key}[{i}].")
         elif isinstance(value, float):
             print(f"  {prefix + key:<40} {value:10.3f}")
         else:
