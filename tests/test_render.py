@@ -445,3 +445,14 @@ def test_mirrored_pose_of_a_closed_mesh_is_drawn_whole(renderer):
     assert out.mask.sum() > 1000
     # Culled, the near faces would vanish and the far walls show through: depth tells them apart.
     np.testing.assert_allclose(out.depth, reference.depth, atol=1e-4)
+
+
+def test_culling_can_be_switched_off(renderer):
+    """``cull_closed=False`` draws a closed mesh's back faces too."""
+    T = make_pose(np.eye(3), [0.0, 0.0, 1.0])
+    marked = square(0.4, facing_camera=False)
+    marked.__dict__["is_closed"] = True
+    plain = Renderer(cull_closed=False)
+    assert not plain._culls(plain.upload(marked), T)
+    assert plain.render(marked, T, CAMERA).mask.sum() > 1000
+    plain.release()

@@ -37,11 +37,10 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
+from rgbde.render.renderer import RENDERING_VERSION  # recorded in shard headers
 
 MAGIC = b"RGBDESH1"
 FORMAT_VERSION = 1
-#: 1: every triangle drawn; 2: back faces of closed meshes culled (``rgbde.render.renderer``).
-RENDERING_VERSION = 2
 ALIGN = 64
 BACKGROUND_STREAM = 0x42470000  # distinguishes background seeds from sample seeds
 _NAME = re.compile(r"^(?P<kind>[a-z]+)-(?P<k>\d{5})-of-(?P<m>\d{5})\.shard$")

@@ -9,6 +9,7 @@ from rgbde.render.mesh import Mesh, load_mesh, make_mesh, smooth_normals
 from rgbde.render.renderer import (
     DEFAULT_ALBEDO,
     HEADLIGHT,
+    RENDERING_VERSION,
     Background,
     GpuMesh,
     Renderer,
@@ -20,6 +21,7 @@ __all__ = [
     "APT_LINE",
     "DEFAULT_ALBEDO",
     "HEADLIGHT",
+    "RENDERING_VERSION",
     "Background",
     "GpuMesh",
     "Mesh",

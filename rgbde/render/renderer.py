@@ -51,6 +51,10 @@ from rgbde.geometry.crop import CropWindow
 from rgbde.render.context import get_context
 from rgbde.render.mesh import Mesh
 
+#: What the renderer draws, for datasets to record (bump it when images change):
+#: 1: every triangle drawn; 2: back faces of closed meshes culled.
+RENDERING_VERSION = 2
+
 #: Albedo (grey level in [0, 1]) of meshes with neither texture nor vertex colours.
 DEFAULT_ALBEDO = 0.8
 
