@@ -57,3 +57,23 @@ def test_evaluate_cli_writes_results_plots_and_video(seq_path, tmp_path, capsys)
         assert (out / name).stat().st_size > 500, name
     assert main(["track", "--data", str(seq_path), "--tracker", "icp", "--out", str(tmp_path / "p.npy")]) == 0
     assert np.load(tmp_path / "p.npy").shape == (13, 4, 4)
+
+
+def test_evaluate_cli_continuous_protocol_is_the_library_protocol(seq_path, capsys):
+    """``--protocol continuous`` reaches the evaluation: the CLI's errors are the library's with that
+    protocol, and differ from the paper pairing's at 10 fps (three event steps per frame instead of one)."""
+    from rgbde.track.factory import tracker_factory
+    from rgbde.track.protocol import Protocol
+
+    assert main(["evaluate", "--data", str(seq_path), "--trackers", "event", "--fps", "10", "--protocol",
+                 "continuous", "--no-video", "--threads", "1", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["protocol"] == "continuous"
+    with load_sequence(seq_path) as seq:
+        lib = {name: summarise(evaluate_sequences({"fast": seq}, {"event": tracker_factory("event", threads=1)},
+                                                  (10,), protocol=Protocol.named(name), per_frame=False,
+                                                  progress=False))
+               for name in ("continuous", "paper")}
+    got = summary["mean_trans_err_mm"]["event"]["10"]
+    assert got == pytest.approx(lib["continuous"]["mean_trans_err_mm"]["event"]["10"], abs=1e-9)
+    assert got != pytest.approx(lib["paper"]["mean_trans_err_mm"]["event"]["10"], abs=1e-3)

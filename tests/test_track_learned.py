@@ -84,3 +84,90 @@ def test_trackers_survive_empty_events_no_depth_and_leaving_the_view():
         tracker.reset(gone)
         tracker.step(empty)
         assert tracker.lost
+
+
+class MotionOracle:
+    """The true motion of the object during ``[t0, t1)``, as the event net is trained to predict it.
+
+    Unlike ``OracleEventPredictor`` (which corrects to the truth at ``t1``), its
+    delta does not depend on the current estimate: a tracker fed windows that
+    miss part of the motion drifts, as the real net would.
+    """
+
+    window_us = 33_333
+
+    def __init__(self, pose_at, T_event_rgb):
+        self.pose_at = pose_at
+        self.T_event_rgb = T_event_rgb
+        self.calls = []
+
+    def predict(self, events, t0_us, t1_us, T_event_obj):
+        from rgbde.geometry import compose, delta_between
+
+        self.calls.append((t0_us, t1_us))
+        return delta_between(compose(self.T_event_rgb, self.pose_at(t0_us)),
+                             compose(self.T_event_rgb, self.pose_at(t1_us)))
+
+
+def test_event_pieces_tile_the_window():
+    from rgbde.track.learned import event_pieces
+
+    np.testing.assert_array_equal(event_pieces(1_000, 34_333), [[1_000, 34_333]])
+    p = event_pieces(0, 100_000)  # 10 fps: three pieces
+    assert len(p) == 3 and p[0, 0] == 0 and p[-1, 1] == 100_000
+    np.testing.assert_array_equal(p[1:, 0], p[:-1, 1])
+    assert np.all(np.abs(np.diff(p, axis=1) - 33_333) <= 1)
+    assert len(event_pieces(0, 66_667)) == 2 and len(event_pieces(0, 45_000)) == 1
+    np.testing.assert_array_equal(event_pieces(5, 5), [[5, 5]])
+
+
+@pytest.mark.parametrize("fps", [15, 10])
+def test_continuous_protocol_sees_all_motion_between_frames(fps):
+    """With every event since the previous frame, chained 33 ms steps follow the truth exactly;
+    the paper's pairing (the 33 ms before each frame) misses the rest of the motion and drifts."""
+    from rgbde.track.evaluate import make_step
+    from rgbde.track.protocol import Protocol, event_windows
+
+    tr, t_us, T_gt = fast_truth(61)
+    kept = kept_frames(61, FPS, fps)
+
+    class Seq:
+        def frame(self, i):
+            return np.zeros((2, 2, 3), np.uint8), np.ones((2, 2), np.float32)
+
+        def events_between(self, t0, t1):
+            return np.zeros(0, EVENT_DTYPE)
+
+    runs = {}
+    for name in ("paper", "continuous"):
+        protocol = Protocol.named(name)
+        oracle = MotionOracle(lambda t: tr.pose(t / 1e6), RIG.T_event_rgb)
+        tracker = EventTracker(oracle, RIG.rgb_camera, RIG.T_event_rgb)
+        step = make_step(tracker, Seq(), event_windows(t_us, kept, protocol), kept)
+        runs[name] = run_protocol(step, tracker.reset, T_gt, kept, protocol=protocol, fps=fps)
+        if name == "continuous":  # the net only ever sees 33 ms pieces, tiling the time between frames
+            calls = np.array(oracle.calls)
+            assert np.all(np.abs(calls[:, 1] - calls[:, 0] - 33_333) <= 1)
+            assert len(calls) == (len(kept) - 1) * round(FPS / fps)
+    assert runs["continuous"].failures == 0
+    assert runs["continuous"].trans_err_m.max() < 1e-9 and runs["continuous"].rot_err_deg.max() < 1e-6
+    assert runs["paper"].failures > 0
+
+
+def test_short_piece_scales_the_delta_at_constant_velocity():
+    """A window shorter than the net's (25 ms) gets the net's 33 ms delta scaled by 25 / 33.3."""
+    from rgbde.geometry import make_pose
+    from rgbde.track.learned import event_step
+
+    class ConstantNet:
+        window_us = 40_000
+
+        def predict(self, events, t0, t1, T):
+            return np.array([0.04, 0.0, 0.0]), np.zeros(3)
+
+    T0 = make_pose(np.eye(3), [0, 0, 0.6])
+    obs = Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 30_000)
+    T = event_step(ConstantNet(), obs, T0, np.eye(4))
+    np.testing.assert_allclose(T[:3, 3], [0.03, 0.0, 0.6], atol=1e-12)
+    exact = Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 40_000)
+    np.testing.assert_allclose(event_step(ConstantNet(), exact, T0, np.eye(4))[:3, 3], [0.04, 0.0, 0.6])

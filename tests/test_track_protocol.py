@@ -70,6 +70,12 @@ def test_event_windows_pair_with_frames():
     w2 = event_windows(t, kept, Protocol.named("released"))
     np.testing.assert_array_equal(w2[:-1, 1], t[kept][1:])
     assert w2[0, 0] == t[0]
+    w3 = event_windows(t, kept, Protocol.named("continuous"))  # every event since the previous kept frame
+    np.testing.assert_array_equal(w3[:, 1], t[kept])
+    np.testing.assert_array_equal(w3[1:, 0], t[kept][:-1])
+    assert w3[0, 1] - w3[0, 0] == 33_333
+    with pytest.raises(InputError, match="continuous"):
+        Protocol.named("fast")
 
 
 def test_reset_every_frame_measures_single_step_errors():

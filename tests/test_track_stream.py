@@ -172,3 +172,33 @@ def test_thread_count_follows_the_environment(monkeypatch):
     monkeypatch.delenv("RGBDE_THREADS")
     monkeypatch.delenv("OMP_NUM_THREADS")
     assert 1 <= default_threads() <= 2
+
+
+def test_continuous_stream_steps_on_every_event_since_the_last_tracked_frame(seq_path):
+    """Frames dropped while the tracker is busy leave no gap: each step gets the events since the last one."""
+    with load_sequence(seq_path) as seq:
+        tracker = _SlowRecordingTracker(seconds=0.1)
+        report = replay(tracker, seq, realtime=True, continuous=True)
+        assert len(report.dropped) >= 1
+        t_frames = np.asarray(seq.frame_t_us, dtype=np.int64)
+        previous = int(t_frames[0])
+        for index, t0, t1, events in tracker.seen:
+            assert t0 == previous and t1 == int(t_frames[index])  # contiguous windows, whatever was dropped
+            np.testing.assert_array_equal(events, seq.events_between(t0, t1))
+            previous = t1
+        assert any(t1 - t0 > 40_000 for _, t0, t1, _ in tracker.seen)  # a window spanning a dropped frame
+
+
+def test_continuous_streaming_replay_equals_offline_continuous_tracking(seq_path):
+    """Offline replay in continuous mode gives the poses of ``track_sequence`` with the continuous pairing,
+    here at 10 fps (every third frame), where the event net steps three times per frame."""
+    continuous = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf,
+                          event_window="since_previous")
+    with load_sequence(seq_path) as seq:
+        offline = track_sequence(tracker_factory("event", threads=1)(seq), seq, fps=10, protocol=continuous)
+        paper = track_sequence(tracker_factory("event", threads=1)(seq), seq, fps=10, protocol=NEVER_RESET)
+        report = replay(tracker_factory("event", threads=1)(seq), seq, realtime=False, packet_us=700,
+                        frames=offline.kept, continuous=True)
+    np.testing.assert_array_equal(report.frame_index, offline.kept)
+    np.testing.assert_array_equal(report.poses, offline.T_est)
+    assert not np.allclose(paper.T_est[1:], offline.T_est[1:])  # the pairing really differs

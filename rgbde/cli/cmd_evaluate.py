@@ -21,7 +21,8 @@ def register(sub) -> None:
         help="failure table (paper Table 1), errors vs speed, overlay videos",
         description="Run trackers over sequences with the paper's protocol: a failure is a translation "
         "error > 3 cm or a rotation error > 20 deg, then a reset to ground truth; frame rates by "
-        "down-sampling; events always over the 33 ms before each frame.",
+        "down-sampling; events over the 33 ms before each frame (--protocol continuous: every event since "
+        "the previous frame).",
     )
     # extend: `--data a.h5 b.h5` and `--data a.h5 --data b.h5` both evaluate both (a plain nargs="+" keeps the last).
     p.add_argument("--data", type=Path, nargs="+", action="extend", required=True,
@@ -30,8 +31,10 @@ def register(sub) -> None:
                    help="comma-separated: frame, event, cascade, icp")
     p.add_argument("--fps", type=lambda s: [int(x) for x in s.split(",")], default=[30, 15, 10],
                    help="frame rates, comma-separated (default 30,15,10)")
-    p.add_argument("--protocol", choices=["paper", "released"], default="paper",
-                   help="paper (default) or the authors' released script (0.3 m, reset after 7 failures)")
+    p.add_argument("--protocol", choices=["paper", "released", "continuous"], default="paper",
+                   help="paper (default); released: the authors' script (0.3 m, reset after 7 failures); "
+                        "continuous: the paper's thresholds with every event since the previous frame, "
+                        "stepped through in 33 ms pieces")
     p.add_argument("--out", type=Path, default=None, help="folder for results.json, plots and videos")
     _weights_args(p)
     p.add_argument("--no-video", action="store_true", help="skip the overlay videos")
@@ -49,6 +52,9 @@ def register(sub) -> None:
                    help="replay the sequence at its recorded rate through the streaming tracker (event packets "
                         "and frames as they arrive); report dropped frames, latency percentiles and peak memory")
     q.add_argument("--speed", type=float, default=1.0, help="replay speed factor for --realtime (default 1)")
+    q.add_argument("--protocol", choices=["paper", "continuous"], default="paper",
+                   help="which events each frame is tracked with: paper (default), the 33 ms before it; "
+                        "continuous, every event since the previous tracked frame (33 ms pieces)")
     q.add_argument("--json", action="store_true", help="print the summary as JSON")
     _weights_args(q)
     q.set_defaults(func=run_track)
@@ -141,7 +147,8 @@ def run_track(args: argparse.Namespace) -> int:
         if args.realtime:
             return _track_realtime(args, seq, tracker)
         # No resets: thresholds that never trigger.
-        never = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf)
+        never = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf,
+                         event_window=Protocol.named(args.protocol).event_window)
         run = track_sequence(tracker, seq, protocol=never)
         with atomic_write_path(args.out) as tmp:
             with open(tmp, "wb") as f:
@@ -149,7 +156,7 @@ def run_track(args: argparse.Namespace) -> int:
         te_mm, step_ms = mm_from_m(run.trans_err_m[1:].mean()), float(np.median(run.step_ms[1:]))
         summary = {"poses": len(run.T_est), "mean_trans_err_mm": float(te_mm),
                    "mean_rot_err_deg": float(run.rot_err_deg[1:].mean()), "median_step_ms": float(step_ms),
-                   "backend": args.backend}
+                   "backend": args.backend, "protocol": args.protocol}
         if args.json:
             print(json.dumps(summary, indent=2))
         else:
@@ -170,7 +177,7 @@ def _track_realtime(args, seq, tracker) -> int:
     from rgbde.track.evaluate import source_fps
     from rgbde.track.stream import replay
 
-    report = replay(tracker, seq, realtime=True, speed=args.speed)
+    report = replay(tracker, seq, realtime=True, speed=args.speed, continuous=args.protocol == "continuous")
     # Poses of every frame: a dropped frame keeps the last pose produced before it.
     poses = np.zeros((seq.num_frames, 4, 4))
     last = 0
@@ -183,7 +190,7 @@ def _track_realtime(args, seq, tracker) -> int:
             np.save(f, poses)
     summary = report.summary()
     summary.update({"tracker": args.tracker, "backend": args.backend, "speed": args.speed,
-                    "source_fps": source_fps(seq)})
+                    "source_fps": source_fps(seq), "protocol": args.protocol})
     if seq.T_rgb_obj is not None:
         gt = seq.T_rgb_obj[report.frame_index]
         summary["mean_trans_err_mm"] = float(mm_from_m(np.mean([translation_error_m(a, b)

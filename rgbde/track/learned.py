@@ -12,6 +12,11 @@ Deltas follow ``rgbde.geometry.delta`` (rotation about the object centre in
 camera axes, translation added in the camera frame). The cascade is the
 paper's eqs. 3-4: ``P'_t = (T^RGB_Event f_e(e)) P_{t-1}``, then
 ``P_t = f_f(f_t, r(P'_t)) P'_t`` iterated.
+
+An event window longer than the net's (``--protocol continuous`` at 15 or
+10 fps: every event since the previous frame) is stepped through in
+consecutive pieces of about the net's 33 ms (``event_pieces``), each
+prediction applied before the next crop is taken.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 
 from rgbde.geometry import apply_delta, compose, invert, rotate_delta
 from rgbde.track.base import Observation, object_in_view
+from rgbde.track.protocol import WINDOW_US
 
 
 class EventDeltaPredictor(Protocol):
@@ -63,13 +69,42 @@ def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation,
     return T
 
 
+#: A piece whose length is within this fraction of the net's window is used as it is.
+PIECE_TOLERANCE = 0.01
+
+
+def event_pieces(t0_us: int, t1_us: int, window_us: int = WINDOW_US) -> np.ndarray:
+    """(n, 2) int64 consecutive half-open pieces tiling ``[t0_us, t1_us)``, each about ``window_us`` long.
+
+    ``n = max(1, round((t1 - t0) / window_us))``: a 33 ms window is one piece,
+    the 100 ms between two frames at 10 fps three.
+    """
+    t0, t1 = int(t0_us), int(t1_us)
+    n = max(1, int(round((t1 - t0) / int(window_us))))
+    edges = t0 + np.rint(np.arange(n + 1) * ((t1 - t0) / n)).astype(np.int64)
+    return np.stack([edges[:-1], edges[1:]], axis=1)
+
+
 def event_step(predictor: EventDeltaPredictor, observation: Observation, T_rgb_obj: np.ndarray,
                T_event_rgb: np.ndarray) -> np.ndarray:
-    """One event-net update in the RGB frame: predict in the event frame, rotate the delta to RGB."""
-    T_event_obj = compose(T_event_rgb, T_rgb_obj)
-    t_e, r_e = predictor.predict(observation.events, observation.t0_us, observation.t1_us, T_event_obj)
-    t_rgb, r_rgb = rotate_delta(invert(T_event_rgb), t_e, r_e)
-    return apply_delta(T_rgb_obj, t_rgb, r_rgb)
+    """Event-net updates in the RGB frame: predict in the event frame, rotate the delta to RGB.
+
+    One update per piece of the observation's window (``event_pieces`` with the
+    predictor's ``window_us``). A piece that is not the net's window length
+    (beyond ``PIECE_TOLERANCE``) gets the delta scaled by the ratio of the two:
+    constant velocity over the window.
+    """
+    window_us = int(getattr(predictor, "window_us", WINDOW_US))
+    T_rgb_event = invert(T_event_rgb)
+    T = T_rgb_obj
+    for a, b in event_pieces(observation.t0_us, observation.t1_us, window_us):
+        t_e, r_e = predictor.predict(observation.events, int(a), int(b), compose(T_event_rgb, T))
+        ratio = (b - a) / window_us
+        if abs(ratio - 1.0) > PIECE_TOLERANCE:
+            t_e, r_e = np.asarray(t_e) * ratio, np.asarray(r_e) * ratio
+        t_rgb, r_rgb = rotate_delta(T_rgb_event, t_e, r_e)
+        T = apply_delta(T, t_rgb, r_rgb)
+    return T
 
 
 class FrameTracker(_PoseTracker):

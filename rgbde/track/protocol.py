@@ -6,7 +6,12 @@ tracker steps once per kept frame ``i`` at time ``t_i`` and sees the events of
 the 33 ms *before* that frame, ``[t_i - 33_333 us, t_i)``, whatever the frame
 rate (the event net was trained on 33 ms windows). The released evaluation
 script instead took ``[t_i, t_{i+1})`` of consecutive frames: ``--protocol
-released`` reproduces it.
+released`` reproduces it. Beyond the paper, ``--protocol continuous`` gives the
+trackers every event since the previous kept frame, ``[t_{i-1}, t_i)``, as a
+running event camera would: at 15 or 10 fps that is 67 or 100 ms, which the
+event-based trackers step through in consecutive 33 ms pieces
+(``rgbde.track.learned.event_pieces``), so no motion between frames goes unseen.
+The failure thresholds are the paper's.
 
 Failures (paper): after each step, a translation error above 3 cm or a
 rotation error above 20 deg counts as one failure and the tracker is reset to
@@ -26,6 +31,7 @@ from rgbde.errors import InputError
 from rgbde.geometry import rotation_error_deg, translation_error_m
 
 WINDOW_US = 33_333
+PROTOCOLS = ("paper", "released", "continuous")
 
 
 @dataclass(frozen=True)
@@ -36,17 +42,21 @@ class Protocol:
     max_translation_m: float = 0.03
     max_rotation_deg: float = 20.0
     consecutive_failures_to_reset: int = 1
-    event_window: str = "before"  # "before": [t_i - 33 ms, t_i); "between": [t_i, t_{i+1})
+    event_window: str = "before"  # "before": [t_i - 33 ms, t_i); "between": [t_i, t_{i+1});
+    # "since_previous": [t_{i-1}, t_i) (every event since the previous kept frame)
 
     @classmethod
     def named(cls, name: str) -> "Protocol":
-        """``"paper"`` (the default) or ``"released"`` (the authors' evaluation script)."""
+        """``"paper"`` (the default), ``"released"`` (the authors' evaluation script) or
+        ``"continuous"`` (the paper's thresholds, every event since the previous kept frame)."""
         if name == "paper":
             return cls()
         if name == "released":
             return cls(name="released", max_translation_m=0.3, consecutive_failures_to_reset=7,
                        event_window="between")
-        raise InputError("protocol", f"unknown protocol {name!r}; expected 'paper' or 'released'")
+        if name == "continuous":
+            return cls(name="continuous", event_window="since_previous")
+        raise InputError("protocol", f"unknown protocol {name!r}; expected one of {', '.join(PROTOCOLS)}")
 
 
 def kept_frames(num_frames: int, source_fps: float, fps: float) -> np.ndarray:
@@ -64,10 +74,17 @@ def event_windows(frame_t_us: np.ndarray, kept: np.ndarray, protocol: Protocol =
 
     ``"before"``: ``[t_i - window_us, t_i)``. ``"between"``: ``[t_i, t_next)`` with
     ``t_next`` the next kept frame (the last frame gets ``window_us``).
+    ``"since_previous"``: ``[t_prev, t_i)`` with ``t_prev`` the previous kept
+    frame (the first frame, where tracking starts from the truth, gets ``window_us``).
     """
     t = np.asarray(frame_t_us, dtype=np.int64)[kept]
     if protocol.event_window == "before":
         return np.stack([t - window_us, t], axis=1)
+    if protocol.event_window == "since_previous":
+        prev = np.insert(t[:-1], 0, t[0] - window_us) if len(t) else t
+        return np.stack([prev, t], axis=1)
+    if protocol.event_window != "between":
+        raise InputError("protocol", f"unknown event window {protocol.event_window!r}")
     nxt = np.append(t[1:], t[-1] + window_us)
     return np.stack([t, nxt], axis=1)
 

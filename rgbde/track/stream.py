@@ -6,7 +6,10 @@ and RGB-D frames at 30 Hz, both on the common clock (sync offset applied,
 ``EventBuffer`` and, when a frame arrives, steps the wrapped tracker on the
 frame and the events of ``[t_frame - 33_333 us, t_frame)`` (the pairing of
 ``rgbde.track.protocol``), so its poses equal offline tracking of the same
-sequence (tested).
+sequence (tested). With ``continuous=True`` it gives the tracker every event
+since the previous frame it stepped on (``--protocol continuous``): a frame
+that was dropped because the tracker was busy then costs latency, not the
+motion that happened during it.
 
 ``replay`` plays a recorded sequence through a ``StreamingTracker``:
 
@@ -82,29 +85,53 @@ class EventBuffer:
         return int(sum(len(p) for p in self._packets))
 
 
-class StreamingTracker:
-    """Wraps any tracker (``rgbde.track.base.Tracker``) for packet/frame input."""
+#: How far back a continuous stream keeps events: a step never spans more than this [us].
+CONTINUOUS_HORIZON_US = 1_000_000
 
-    def __init__(self, tracker, *, window_us: int = WINDOW_US, horizon_us: int | None = None):
+
+class StreamingTracker:
+    """Wraps any tracker (``rgbde.track.base.Tracker``) for packet/frame input.
+
+    ``continuous``: step on the events since the previous step (or reset, at
+    ``t_us``), at most ``horizon_us`` of them; otherwise on the ``window_us``
+    before each frame.
+    """
+
+    def __init__(self, tracker, *, window_us: int = WINDOW_US, horizon_us: int | None = None,
+                 continuous: bool = False):
         self.tracker = tracker
         self.window_us = int(window_us)
-        self.events = EventBuffer(horizon_us or 4 * self.window_us)
+        self.continuous = bool(continuous)
+        default_horizon = CONTINUOUS_HORIZON_US if self.continuous else 4 * self.window_us
+        self.events = EventBuffer(horizon_us or default_horizon)
+        self._t_last: int | None = None
 
     @property
     def lost(self) -> bool:
         return bool(self.tracker.lost)
 
-    def reset(self, T_rgb_obj: np.ndarray) -> None:
+    def reset(self, T_rgb_obj: np.ndarray, t_us: int | None = None) -> None:
+        """Put the tracker at ``T_rgb_obj``, the pose at time ``t_us`` (where a continuous stream starts)."""
         self.tracker.reset(T_rgb_obj)
+        self._t_last = None if t_us is None else int(t_us)
 
     def push_events(self, packet: np.ndarray) -> None:
         self.events.push(packet)
 
+    def frame_window(self, t_us: int) -> tuple[int, int]:
+        """The event window ``[t0, t1)`` [us] a frame at ``t_us`` is stepped on."""
+        t1 = int(t_us)
+        if self.continuous and self._t_last is not None and self._t_last < t1:
+            return max(self._t_last, t1 - self.events.horizon_us), t1
+        return t1 - self.window_us, t1
+
     def push_frame(self, rgb: np.ndarray | None, depth: np.ndarray | None, t_us: int, index: int = -1) -> np.ndarray:
-        """Step on a frame at ``t_us`` with the buffered events of ``[t_us - window, t_us)``; the pose (4, 4)."""
-        t0 = int(t_us) - self.window_us
-        obs = Observation(rgb, depth, self.events.window(t0, int(t_us)), t0, int(t_us), index)
-        return self.tracker.step(obs)
+        """Step on a frame at ``t_us`` with the buffered events of ``frame_window(t_us)``; the pose (4, 4)."""
+        t0, t1 = self.frame_window(t_us)
+        obs = Observation(rgb, depth, self.events.window(t0, t1), t0, t1, index)
+        T = self.tracker.step(obs)
+        self._t_last = t1
+        return T
 
 
 @dataclass
@@ -140,7 +167,8 @@ def _packet_edges(t_start: int, t_end: int, packet_us: int) -> np.ndarray:
 
 
 def replay(tracker, seq, *, realtime: bool = False, speed: float = 1.0, packet_us: int = 1000,
-           T_start: np.ndarray | None = None, frames: np.ndarray | None = None) -> ReplayReport:
+           T_start: np.ndarray | None = None, frames: np.ndarray | None = None,
+           continuous: bool = False) -> ReplayReport:
     """Play ``seq`` through ``tracker`` (wrapped in a ``StreamingTracker``) from its first frame.
 
     Args:
@@ -150,6 +178,8 @@ def replay(tracker, seq, *, realtime: bool = False, speed: float = 1.0, packet_u
         packet_us: event packet length [us].
         T_start: the pose to start from (default: the first frame's ground truth).
         frames: indices of the frames to deliver (default: all), increasing.
+        continuous: step on every event since the previous tracked frame
+            (``StreamingTracker``), from the first frame's time on.
     """
     if speed <= 0:
         raise InputError("speed", f"must be positive, got {speed}")
@@ -161,8 +191,8 @@ def replay(tracker, seq, *, realtime: bool = False, speed: float = 1.0, packet_u
         if seq.T_rgb_obj is None:
             raise InputError("sequence", "has no ground truth to start from; give T_start")
         T_start = seq.T_rgb_obj[int(frames[0])]
-    stream = StreamingTracker(tracker)
-    stream.reset(T_start)
+    stream = StreamingTracker(tracker, continuous=continuous)
+    stream.reset(T_start, int(t_frames[0]))
     # Events from one window before the first frame (the first step's window).
     t_first = int(t_frames[0]) - stream.window_us
     edges = _packet_edges(t_first, int(t_frames[-1]), int(packet_us))
