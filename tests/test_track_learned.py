@@ -171,3 +171,29 @@ def test_short_piece_scales_the_delta_at_constant_velocity():
     np.testing.assert_allclose(T[:3, 3], [0.03, 0.0, 0.6], atol=1e-12)
     exact = Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 40_000)
     np.testing.assert_allclose(event_step(ConstantNet(), exact, T0, np.eye(4))[:3, 3], [0.04, 0.0, 0.6])
+
+
+def test_event_pieces_are_capped_and_longer_pieces_scale_the_delta():
+    """A 200 ms gap (a real-time tracker that fell behind) is three pieces, not six; each delta is scaled up."""
+    from rgbde.geometry import make_pose
+    from rgbde.track.learned import MAX_PIECES, event_pieces, event_step
+
+    p = event_pieces(0, 200_000)
+    assert len(p) == MAX_PIECES == 3 and p[-1, 1] == 200_000
+    assert len(event_pieces(0, 200_000, max_pieces=6)) == 6
+
+    class ConstantNet:
+        window_us = 33_333
+
+        def __init__(self):
+            self.calls = 0
+
+        def predict(self, events, t0, t1, T):
+            self.calls += 1
+            return np.array([0.0, 0.01, 0.0]), np.zeros(3)
+
+    net = ConstantNet()
+    T = event_step(net, Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 200_000),
+                   make_pose(np.eye(3), [0, 0, 0.6]), np.eye(4))
+    assert net.calls == 3
+    np.testing.assert_allclose(T[:3, 3], [0.0, 0.01 * 200_000 / 33_333, 0.6], atol=1e-6)

@@ -71,16 +71,19 @@ def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation,
 
 #: A piece whose length is within this fraction of the net's window is used as it is.
 PIECE_TOLERANCE = 0.01
+#: At most this many event-net steps per frame: a longer window (a real-time tracker that fell
+#: behind and dropped frames) gets longer pieces instead, so a step's cost stays bounded.
+MAX_PIECES = 3
 
 
-def event_pieces(t0_us: int, t1_us: int, window_us: int = WINDOW_US) -> np.ndarray:
+def event_pieces(t0_us: int, t1_us: int, window_us: int = WINDOW_US, max_pieces: int = MAX_PIECES) -> np.ndarray:
     """(n, 2) int64 consecutive half-open pieces tiling ``[t0_us, t1_us)``, each about ``window_us`` long.
 
-    ``n = max(1, round((t1 - t0) / window_us))``: a 33 ms window is one piece,
-    the 100 ms between two frames at 10 fps three.
+    ``n = min(max_pieces, max(1, round((t1 - t0) / window_us)))``: a 33 ms
+    window is one piece, the 100 ms between two frames at 10 fps three.
     """
     t0, t1 = int(t0_us), int(t1_us)
-    n = max(1, int(round((t1 - t0) / int(window_us))))
+    n = min(int(max_pieces), max(1, int(round((t1 - t0) / int(window_us)))))
     edges = t0 + np.rint(np.arange(n + 1) * ((t1 - t0) / n)).astype(np.int64)
     return np.stack([edges[:-1], edges[1:]], axis=1)
 
