@@ -15,8 +15,8 @@ paper's eqs. 3-4: ``P'_t = (T^RGB_Event f_e(e)) P_{t-1}``, then
 
 An event window longer than the net's (``--protocol continuous`` at 15 or
 10 fps: every event since the previous frame) is stepped through in
-consecutive pieces of about the net's 33 ms (``event_pieces``), each
-prediction applied before the next crop is taken.
+consecutive pieces of about the net's 33 ms (``event_pieces``, at most
+``MAX_PIECES``), each prediction applied before the next crop is taken.
 """
 
 from __future__ import annotations

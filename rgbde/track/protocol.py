@@ -10,7 +10,8 @@ released`` reproduces it. Beyond the paper, ``--protocol continuous`` gives the
 trackers every event since the previous kept frame, ``[t_{i-1}, t_i)``, as a
 running event camera would: at 15 or 10 fps that is 67 or 100 ms, which the
 event-based trackers step through in consecutive 33 ms pieces
-(``rgbde.track.learned.event_pieces``), so no motion between frames goes unseen.
+(``rgbde.track.learned.event_pieces``; at most three, longer ones at lower
+rates), so the motion between frames is not left to the RGB-D net alone.
 The failure thresholds are the paper's.
 
 Failures (paper): after each step, a translation error above 3 cm or a

@@ -7,9 +7,11 @@ and RGB-D frames at 30 Hz, both on the common clock (sync offset applied,
 frame and the events of ``[t_frame - 33_333 us, t_frame)`` (the pairing of
 ``rgbde.track.protocol``), so its poses equal offline tracking of the same
 sequence (tested). With ``continuous=True`` it gives the tracker every event
-since the previous frame it stepped on (``--protocol continuous``): a frame
-that was dropped because the tracker was busy then costs latency, not the
-motion that happened during it.
+since the previous frame it stepped on (``--protocol continuous``), so the
+motion during a frame dropped while the tracker was busy is not skipped; the
+event-based trackers then take up to three event-net passes per step
+(``rgbde.track.learned.MAX_PIECES``), which costs time on a machine that is
+already behind (measured in docs/tracking.md).
 
 ``replay`` plays a recorded sequence through a ``StreamingTracker``:
 
