@@ -119,6 +119,10 @@ def test_event_pieces_tile_the_window():
     assert np.all(np.abs(np.diff(p, axis=1) - 33_333) <= 1)
     assert len(event_pieces(0, 66_667)) == 2 and len(event_pieces(0, 45_000)) == 1
     np.testing.assert_array_equal(event_pieces(5, 5), [[5, 5]])
+    from rgbde.errors import InputError
+
+    with pytest.raises(InputError, match="ends before it starts"):
+        event_pieces(100, 50)
 
 
 @pytest.mark.parametrize("fps", [15, 10])

@@ -25,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from rgbde.errors import InputError
 from rgbde.geometry import apply_delta, compose, invert, rotate_delta
 from rgbde.track.base import Observation, object_in_view
 from rgbde.track.protocol import WINDOW_US
@@ -83,6 +84,8 @@ def event_pieces(t0_us: int, t1_us: int, window_us: int = WINDOW_US, max_pieces:
     window is one piece, the 100 ms between two frames at 10 fps three.
     """
     t0, t1 = int(t0_us), int(t1_us)
+    if t1 < t0:
+        raise InputError("event window", f"ends before it starts: [{t0}, {t1}) us")
     n = min(int(max_pieces), max(1, int(round((t1 - t0) / int(window_us)))))
     edges = t0 + np.rint(np.arange(n + 1) * ((t1 - t0) / n)).astype(np.int64)
     return np.stack([edges[:-1], edges[1:]], axis=1)
