@@ -109,6 +109,17 @@ class MotionOracle:
                              compose(self.T_event_rgb, self.pose_at(t1_us)))
 
 
+class ConstantNet:
+    """An event predictor that always returns the translation ``t`` [m] for its ``window_us``; counts its calls."""
+
+    def __init__(self, window_us, t):
+        self.window_us, self.t, self.calls = window_us, np.asarray(t, dtype=np.float64), 0
+
+    def predict(self, events, t0, t1, T):
+        self.calls += 1
+        return self.t.copy(), np.zeros(3)
+
+
 def test_event_pieces_tile_the_window():
     from rgbde.track.learned import event_pieces
 
@@ -163,18 +174,13 @@ def test_short_piece_scales_the_delta_at_constant_velocity():
     from rgbde.geometry import make_pose
     from rgbde.track.learned import event_step
 
-    class ConstantNet:
-        window_us = 40_000
-
-        def predict(self, events, t0, t1, T):
-            return np.array([0.04, 0.0, 0.0]), np.zeros(3)
-
+    net = ConstantNet(40_000, [0.04, 0.0, 0.0])
     T0 = make_pose(np.eye(3), [0, 0, 0.6])
     obs = Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 30_000)
-    T = event_step(ConstantNet(), obs, T0, np.eye(4))
+    T = event_step(net, obs, T0, np.eye(4))
     np.testing.assert_allclose(T[:3, 3], [0.03, 0.0, 0.6], atol=1e-12)
     exact = Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 40_000)
-    np.testing.assert_allclose(event_step(ConstantNet(), exact, T0, np.eye(4))[:3, 3], [0.04, 0.0, 0.6])
+    np.testing.assert_allclose(event_step(net, exact, T0, np.eye(4))[:3, 3], [0.04, 0.0, 0.6])
 
 
 def test_event_pieces_are_capped_and_longer_pieces_scale_the_delta():
@@ -186,17 +192,7 @@ def test_event_pieces_are_capped_and_longer_pieces_scale_the_delta():
     assert len(p) == MAX_PIECES == 3 and p[-1, 1] == 200_000
     assert len(event_pieces(0, 200_000, max_pieces=6)) == 6
 
-    class ConstantNet:
-        window_us = 33_333
-
-        def __init__(self):
-            self.calls = 0
-
-        def predict(self, events, t0, t1, T):
-            self.calls += 1
-            return np.array([0.0, 0.01, 0.0]), np.zeros(3)
-
-    net = ConstantNet()
+    net = ConstantNet(33_333, [0.0, 0.01, 0.0])
     T = event_step(net, Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 200_000),
                    make_pose(np.eye(3), [0, 0, 0.6]), np.eye(4))
     assert net.calls == 3

@@ -76,6 +76,8 @@ def test_event_windows_pair_with_frames():
     assert w3[0, 1] - w3[0, 0] == 33_333
     with pytest.raises(InputError, match="continuous"):
         Protocol.named("fast")
+    with pytest.raises(InputError, match="unknown event window"):
+        event_windows(t, kept, Protocol(event_window="after"))
 
 
 def test_reset_every_frame_measures_single_step_errors():

@@ -16,6 +16,8 @@ def _trackers(text: str) -> list[str]:
 
 
 def register(sub) -> None:
+    from rgbde.track.protocol import PROTOCOLS
+
     p = sub.add_parser(
         "evaluate",
         help="failure table (paper Table 1), errors vs speed, overlay videos",
@@ -31,7 +33,7 @@ def register(sub) -> None:
                    help="comma-separated: frame, event, cascade, icp")
     p.add_argument("--fps", type=lambda s: [int(x) for x in s.split(",")], default=[30, 15, 10],
                    help="frame rates, comma-separated (default 30,15,10)")
-    p.add_argument("--protocol", choices=["paper", "released", "continuous"], default="paper",
+    p.add_argument("--protocol", choices=PROTOCOLS, default="paper",
                    help="paper (default); released: the authors' script (0.3 m, reset after 7 failures); "
                         "continuous: the paper's thresholds with every event since the previous frame, "
                         "stepped through in 33 ms pieces")
