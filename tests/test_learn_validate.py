@@ -1,10 +1,10 @@
-"""Per-axis errors of ``rgbde validate``: units and known cases; the predicted-vs-true plot."""
+"""Per-axis errors of ``rgbde validate``: units and known cases; error bins; the predicted-vs-true plot."""
 
 import numpy as np
 import pytest
 
 from rgbde.learn import registry
-from rgbde.learn.validate import AXES, delta_components, per_axis_errors
+from rgbde.learn.validate import AXES, delta_components, error_breakdown, per_axis_errors
 
 
 def test_components_are_in_mm_and_degrees():
@@ -35,3 +35,13 @@ def test_delta_scatter_plot_writes_a_png(tmp_path):
     errors = {a: {"rmse": 0.5, "zero_rmse": 1.0} for a in AXES}
     path = delta_scatter_plot(true * 0.5, true, errors, tmp_path / "deltas.png", title="test")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_error_breakdown_values():
+    err = {"e": np.arange(8.0)}
+    out = error_breakdown(err, {"f": np.array([5, 1, 2, 2, 2, 2, 7, 8])}, bins=4)["f"]
+    # Quartile edges 2, 2, 5.5: the tied twos make one edge (values on an edge go up), so three bins.
+    assert [(b["lo"], b["hi"], b["n"]) for b in out] == [(1, 1, 1), (2, 5, 5), (7, 8, 2)]
+    assert out[0]["e"] == 1.0
+    assert out[1]["e"] == pytest.approx(np.mean([0, 2, 3, 4, 5]))
+    assert out[2]["e"] == pytest.approx(np.mean([6, 7]))

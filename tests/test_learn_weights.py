@@ -98,3 +98,36 @@ def test_registry_kinds():
     assert registry.kind_spec("event").samples_per_background == 10
     with pytest.raises(InputError, match="scale"):
         registry.data_config("event", "huge")
+
+
+def test_validate_breakdown_bins_every_sample_by_known_factors(weights):
+    from rgbde.learn.validate import validate
+
+    path, _ = weights
+    plain = validate("event", samples=8, seed=3, weights=path, progress=False)
+    r = validate("event", samples=8, seed=3, weights=path, progress=False, breakdown=True)
+    assert r["trans_err_mm"] == plain["trans_err_mm"]  # the same samples with their info
+    assert set(r["breakdown"]) == {"translation_mm", "rotation_deg", "distance_m", "contrast", "ambient", "renders"}
+    for factor, rows in r["breakdown"].items():
+        assert sum(b["n"] for b in rows) == 8
+        assert all(b["lo"] <= b["hi"] for b in rows)
+        assert all(a["hi"] < b["lo"] for a, b in zip(rows, rows[1:]))  # disjoint, increasing
+    # Zero delta's error is the true magnitude: each bin's mean lies inside the bin.
+    for b in r["breakdown"]["translation_mm"]:
+        assert b["lo"] - 1e-6 <= b["zero_trans_err_mm"] <= b["hi"] + 1e-6
+    for b in r["breakdown"]["rotation_deg"]:
+        assert b["lo"] - 1e-6 <= b["zero_rot_err_deg"] <= b["hi"] + 1e-3
+    distances = r["breakdown"]["distance_m"]
+    assert 0.45 <= distances[0]["lo"] and distances[-1]["hi"] <= 0.8  # the paper's U(0.45, 0.8) m
+
+
+
+def test_validate_cli_prints_the_breakdown(weights, capsys):
+    from rgbde.cli.main import main
+
+    path, _ = weights
+    assert main(["validate", "event", "--samples", "6", "--seed", "3", "--weights", str(path), "--breakdown",
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    for factor in ("translation_mm", "rotation_deg", "distance_m", "ambient"):
+        assert f"by {factor} (network / zero delta):" in out

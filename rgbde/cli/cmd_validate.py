@@ -17,6 +17,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=123, help="seed of the fresh samples")
     p.add_argument("--weights", type=Path, help="weights file (default: the shipped rgbde/weights/<kind>.safetensors)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="also plot predicted vs true delta per axis")
+    p.add_argument("--breakdown", action="store_true",
+                   help="also the errors per quartile of the true motion and of how each sample was made "
+                        "(event samples: distance, contrast threshold, ambient ratio, renders)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -29,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
     r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
-                 progress=not (args.no_progress or args.json), plot=args.plot)
+                 progress=not (args.no_progress or args.json), plot=args.plot,
+                 breakdown=args.breakdown)
     if args.json:
         print(json.dumps(r, sort_keys=True))
     else:
@@ -40,6 +44,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"  reduction:  {100 * r['trans_reduction']:6.1f} %   {100 * r['rot_reduction']:6.1f} %")
         print("  per axis (RMS error / RMS of the true delta; mm or deg):")
         print("    " + "  ".join(f"{a} {v['rmse']:.2f}/{v['zero_rmse']:.2f}" for a, v in r["per_axis"].items()))
+        for factor, rows in r.get("breakdown", {}).items():
+            print(f"  by {factor} (network / zero delta):")
+            for b in rows:
+                print(f"    [{b['lo']:8.3g}, {b['hi']:8.3g}]  n {b['n']:4d}  {b['trans_err_mm']:6.2f} / "
+                      f"{b['zero_trans_err_mm']:6.2f} mm  {b['rot_err_deg']:6.2f} / {b['zero_rot_err_deg']:6.2f} deg")
         if args.plot is not None:
             print(f"  plot: {args.plot}")
     return 0

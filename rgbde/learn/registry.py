@@ -49,6 +49,10 @@ class KindSpec:
     rot_range_rad: float  # label 1.0 = this rotation-vector component [rad]
     samples_per_background: int = 1  # consecutive samples sharing one background draw
     draw_background: str | None = None  # ``draw(rng, cfg, ctx)``, passed to generate as ``background=``
+    #: Keys of the ``"info"`` dict that ``generate(..., return_info=True)`` adds (scalars that
+    #: describe how a sample was drawn; ``rgbde validate --breakdown`` bins errors by them).
+    #: Empty: ``generate`` takes no ``return_info``.
+    info_factors: tuple[str, ...] = ()
 
     def load(self, what: str):
         """The object behind one of the import paths (``"generate"``, ``"config_class"``, ``"network"``)."""
@@ -71,6 +75,7 @@ KINDS: dict[str, KindSpec] = {
         rot_range_rad=math.radians(35.0),
         samples_per_background=10,
         draw_background="rgbde.learn.event_samples:draw_background",
+        info_factors=("distance_m", "contrast", "ambient", "renders"),
     ),
     "frame": KindSpec(
         name="frame",

@@ -78,16 +78,19 @@ class SampleMaker:
             self._ctx = default_context()
         return self._ctx
 
-    def __call__(self, index: int) -> dict:
+    def __call__(self, index: int, *, return_info: bool = False) -> dict:
+        """Sample ``index``; ``return_info`` adds the generator's ``"info"`` (kinds with ``info_factors``;
+        the sample itself is the same either way)."""
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, int(index)]))
+        extra = {"return_info": True} if return_info and self.spec.info_factors else {}
         if self._draw_background is None:
-            return self._generate(rng, self.cfg, self.ctx)
+            return self._generate(rng, self.cfg, self.ctx, **extra)
         group = int(index) // self.spec.samples_per_background
         if self._bg_key != group:
             bg_rng = np.random.default_rng(np.random.SeedSequence([self.seed, group, BACKGROUND_STREAM]))
             self._bg = self._draw_background(bg_rng, self.cfg, self.ctx)
             self._bg_key = group
-        return self._generate(rng, self.cfg, self.ctx, background=self._bg)
+        return self._generate(rng, self.cfg, self.ctx, background=self._bg, **extra)
 
     def __getstate__(self):
         state = dict(self.__dict__)

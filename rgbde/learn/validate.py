@@ -9,7 +9,11 @@ errors are the mean magnitudes of the true deltas. Per axis (``per_axis``):
 the RMS error of each delta component (translation in mm, rotation-vector
 component in degrees) beside the RMS of the true component, which shows which
 degrees of freedom a net has learned (from events alone, depth and the two
-out-of-plane rotations are the hard ones).
+out-of-plane rotations are the hard ones). With ``breakdown`` the errors are
+also binned by quartiles of what made each sample (``error_breakdown``): the
+true translation and rotation magnitudes, and the generator's own factors
+(event samples: distance, contrast threshold, ambient ratio, renders), which
+shows where in the training distribution a net is weak.
 """
 
 from __future__ import annotations
@@ -45,8 +49,34 @@ def per_axis_errors(pred: np.ndarray, label: np.ndarray, spec) -> dict:
     return out
 
 
+def error_breakdown(errors: dict[str, np.ndarray], factors: dict[str, np.ndarray], bins: int = 4) -> dict:
+    """Mean errors per quantile bin of each factor.
+
+    ``errors``: name -> (N,) per-sample error (e.g. ``trans_err_mm``); ``factors``:
+    name -> (N,) value per sample. Returns ``{factor: [{"lo", "hi", "n", <error
+    name>: mean, ...}, ...]}``, bins in increasing order of the factor, ``lo`` and
+    ``hi`` the smallest and largest value in the bin. Bin edges are the factor's
+    quantiles, a value on an edge going to the bin above; tied quantiles
+    (integer factors) make one edge, so there may be fewer than ``bins``.
+    """
+    out = {}
+    for name, values in factors.items():
+        values = np.asarray(values, dtype=np.float64)
+        inner = np.unique(np.quantile(values, np.linspace(0, 1, bins + 1)[1:-1]))
+        which = np.searchsorted(inner, values, side="right")
+        rows = []
+        for k in np.unique(which):
+            m = which == k
+            row = {"lo": float(values[m].min()), "hi": float(values[m].max()), "n": int(m.sum())}
+            row.update({e: float(np.asarray(v)[m].mean()) for e, v in errors.items()})
+            rows.append(row)
+        out[name] = rows
+    return out
+
+
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
-             batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None) -> dict:
+             batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None,
+             breakdown: bool = False) -> dict:
     """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
 
     Returns a dict with ``trans_err_mm``, ``rot_err_deg``, ``zero_trans_err_mm``,
@@ -54,6 +84,9 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     (``per_axis_errors``), ``samples``, ``seed``, ``kind``, ``weights`` and
     ``test_time`` (the weights' test-time mode, ``rgbde.learn.test_time``).
     ``plot``: also write a PNG of predicted vs true delta, one panel per axis.
+    ``breakdown``: also ``"breakdown"``, ``error_breakdown`` of the four errors by
+    ``translation_mm`` and ``rotation_deg`` (true magnitudes) and the kind's
+    ``info_factors``. The samples are the same with or without it.
     """
     import torch
     from tqdm import tqdm
@@ -67,7 +100,7 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     model, meta = load_weights(path, kind=kind)
     cfg = registry.config_from_dict(spec.load("config_class"), meta["data_config"], where=f"{path} data_config")
     maker = SampleMaker(kind, cfg, seed)
-    preds, labels = [], []
+    preds, labels, infos = [], [], []
     pending = []
 
     def flush():
@@ -79,7 +112,9 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
 
     for i in tqdm(range(int(samples)), desc=f"validate {kind}", unit="sample", disable=not progress,
                   mininterval=2.0):
-        pending.append(maker(i))
+        sample = maker(i, return_info=breakdown)
+        infos.append(sample.pop("info", {}))
+        pending.append(sample)
         if len(pending) == batch_size:
             flush()
     if pending:
@@ -93,7 +128,7 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
 
         delta_scatter_plot(delta_components(pred, spec), delta_components(label, spec), per_axis, plot,
                            title=f"{kind} net on {len(label)} fresh samples (seed {seed})")
-    return {
+    result = {
         "kind": kind,
         "weights": str(path),
         "test_time": meta.get("test_time", "none"),
@@ -109,3 +144,11 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         "rot_reduction": float(1.0 - r_deg.mean() / z_deg.mean()),
         "per_axis": per_axis,
     }
+    if breakdown:
+        true = delta_components(label, spec)  # mm, deg: norms are the magnitudes
+        factors = {"translation_mm": np.linalg.norm(true[:, :3], axis=1),
+                   "rotation_deg": np.linalg.norm(true[:, 3:], axis=1)}
+        factors.update({f: np.array([info[f] for info in infos], dtype=np.float64) for f in spec.info_factors})
+        result["breakdown"] = error_breakdown({"trans_err_mm": t_mm, "rot_err_deg": r_deg, "zero_trans_err_mm": z_mm,
+                                               "zero_rot_err_deg": z_deg}, factors)
+    return result
