@@ -195,3 +195,21 @@ def test_shard_ranges_cover_everything():
         assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
     with pytest.raises(InputError):
         shards.shard_range(10, 3, 3)
+
+
+@pytest.mark.parametrize("kind, cfg", [("event", CFG), ("frame", None)])
+def test_sample_info_leaves_the_sample_unchanged(kind, cfg):
+    from rgbde.learn import frame_samples as fs
+
+    cfg = cfg if cfg is not None else fs.FrameDataConfig(input_size=32)
+    maker = shards.SampleMaker(kind, cfg, seed=4)
+    plain, with_info = maker(3), maker(3, return_info=True)
+    info = with_info.pop("info", None)
+    assert set(plain) == set(with_info)
+    for key in plain:
+        np.testing.assert_array_equal(plain[key], with_info[key])
+    factors = registry.kind_spec(kind).info_factors
+    if factors:  # event: the draw's own numbers, within the paper's ranges
+        assert set(factors) <= set(info) and 0.45 <= info["distance_m"] <= 0.8 and 0 <= info["ambient"] <= 1
+    else:  # frame: no info to give
+        assert info is None
