@@ -122,12 +122,14 @@ def test_validate_breakdown_bins_every_sample_by_known_factors(weights):
 
 
 
-def test_validate_cli_prints_the_breakdown(weights, capsys):
+def test_validate_cli_prints_and_plots_the_breakdown(weights, capsys, tmp_path):
     from rgbde.cli.main import main
 
     path, _ = weights
     assert main(["validate", "event", "--samples", "6", "--seed", "3", "--weights", str(path), "--breakdown",
-                 "--no-progress"]) == 0
+                 "--no-progress", "--plot", str(tmp_path / "deltas.png")]) == 0
     out = capsys.readouterr().out
     for factor in ("translation_mm", "rotation_deg", "distance_m", "ambient"):
         assert f"by {factor} (network / zero delta):" in out
+    for png in ("deltas.png", "deltas_breakdown.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png in out

@@ -19,7 +19,8 @@ def register(sub) -> None:
     p.add_argument("--plot", type=Path, metavar="PNG", help="also plot predicted vs true delta per axis")
     p.add_argument("--breakdown", action="store_true",
                    help="also the errors per quartile of the true motion and of how each sample was made "
-                        "(event samples: distance, contrast threshold, ambient ratio, renders)")
+                        "(event samples: distance, contrast threshold, ambient ratio, renders); with --plot also "
+                        "PNG_breakdown.png beside it")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -50,5 +51,6 @@ def run(args: argparse.Namespace) -> int:
                 print(f"    [{b['lo']:8.3g}, {b['hi']:8.3g}]  n {b['n']:4d}  {b['trans_err_mm']:6.2f} / "
                       f"{b['zero_trans_err_mm']:6.2f} mm  {b['rot_err_deg']:6.2f} / {b['zero_rot_err_deg']:6.2f} deg")
         if args.plot is not None:
-            print(f"  plot: {args.plot}")
+            print(f"  plot: {args.plot}" + (f" and {args.plot.with_name(args.plot.stem + '_breakdown.png')}"
+                                            if args.breakdown else ""))
     return 0

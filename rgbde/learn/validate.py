@@ -19,6 +19,7 @@ shows where in the training distribution a net is weak.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -86,7 +87,8 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     ``plot``: also write a PNG of predicted vs true delta, one panel per axis.
     ``breakdown``: also ``"breakdown"``, ``error_breakdown`` of the four errors by
     ``translation_mm`` and ``rotation_deg`` (true magnitudes) and the kind's
-    ``info_factors``. The samples are the same with or without it.
+    ``info_factors``. The samples are the same with or without it. With
+    ``plot`` as well, ``<plot stem>_breakdown.png`` draws the breakdown.
     """
     import torch
     from tqdm import tqdm
@@ -151,4 +153,10 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         factors.update({f: np.array([info[f] for info in infos], dtype=np.float64) for f in spec.info_factors})
         result["breakdown"] = error_breakdown({"trans_err_mm": t_mm, "rot_err_deg": r_deg, "zero_trans_err_mm": z_mm,
                                                "zero_rot_err_deg": z_deg}, factors)
+        if plot is not None:
+            from rgbde.viz.plots import error_breakdown_plot
+
+            plot = Path(plot)
+            error_breakdown_plot(result["breakdown"], plot.with_name(plot.stem + "_breakdown.png"),
+                                 title=f"{kind} net on {len(label)} fresh samples (seed {seed}), by factor")
     return result

@@ -110,3 +110,30 @@ def delta_scatter_plot(pred: np.ndarray, true: np.ndarray, errors: dict, path: s
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
+
+
+def error_breakdown_plot(breakdown: dict, path: str | os.PathLike, *, title: str = "") -> Path:
+    """Mean errors per bin of each factor (``rgbde.learn.validate.error_breakdown`` of the four errors).
+
+    One column per factor; the top row translation [mm], the bottom rotation
+    [deg]; in each bin the network's bar beside zero delta's. Where the two
+    bars meet, the net has learned nothing for those samples.
+    """
+    plt = agg_pyplot()
+    names = list(breakdown)
+    fig, axes = plt.subplots(2, len(names), figsize=(3.2 * len(names), 6.0), dpi=100, squeeze=False)
+    for j, name in enumerate(names):
+        rows = breakdown[name]
+        x = np.arange(len(rows))
+        labels = [f"{b['lo']:.3g}-{b['hi']:.3g}" for b in rows]
+        for i, (err, unit) in enumerate((("trans_err_mm", "mm"), ("rot_err_deg", "deg"))):
+            ax = axes[i, j]
+            ax.bar(x - 0.2, [b[err] for b in rows], 0.4, label="network")
+            ax.bar(x + 0.2, [b["zero_" + err] for b in rows], 0.4, label="zero delta", color="0.7")
+            ax.set_xticks(x, labels, rotation=30, fontsize=7)
+            ax.set(xlabel=name, ylabel=f"mean {'translation' if i == 0 else 'rotation'} error [{unit}]")
+            ax.grid(axis="y", alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return save_figure(fig, path)
