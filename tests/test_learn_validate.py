@@ -45,3 +45,10 @@ def test_error_breakdown_values():
     assert out[0]["e"] == 1.0
     assert out[1]["e"] == pytest.approx(np.mean([0, 2, 3, 4, 5]))
     assert out[2]["e"] == pytest.approx(np.mean([6, 7]))
+
+
+def test_error_breakdown_of_a_constant_factor_or_one_sample_is_one_bin():
+    out = error_breakdown({"e": np.arange(5.0)}, {"f": np.full(5, 2.0)})["f"]
+    assert out == [{"lo": 2.0, "hi": 2.0, "n": 5, "e": 2.0}]
+    assert error_breakdown({"e": np.array([3.0])}, {"f": np.array([0.5])})["f"] == [
+        {"lo": 0.5, "hi": 0.5, "n": 1, "e": 3.0}]
