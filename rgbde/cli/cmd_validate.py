@@ -28,7 +28,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.errors import InputError
-    from rgbde.learn.validate import validate
+    from rgbde.learn.validate import breakdown_plot_path, validate
 
     if args.samples < 1:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
@@ -51,6 +51,5 @@ def run(args: argparse.Namespace) -> int:
                 print(f"    [{b['lo']:8.3g}, {b['hi']:8.3g}]  n {b['n']:4d}  {b['trans_err_mm']:6.2f} / "
                       f"{b['zero_trans_err_mm']:6.2f} mm  {b['rot_err_deg']:6.2f} / {b['zero_rot_err_deg']:6.2f} deg")
         if args.plot is not None:
-            print(f"  plot: {args.plot}" + (f" and {args.plot.with_name(args.plot.stem + '_breakdown.png')}"
-                                            if args.breakdown else ""))
+            print(f"  plot: {args.plot}" + (f" and {breakdown_plot_path(args.plot)}" if args.breakdown else ""))
     return 0

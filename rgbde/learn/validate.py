@@ -75,6 +75,12 @@ def error_breakdown(errors: dict[str, np.ndarray], factors: dict[str, np.ndarray
     return out
 
 
+def breakdown_plot_path(plot: str | os.PathLike) -> Path:
+    """Where ``validate(..., plot=PNG, breakdown=True)`` draws the breakdown: ``<PNG stem>_breakdown.png``."""
+    plot = Path(plot)
+    return plot.with_name(plot.stem + "_breakdown.png")
+
+
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
              batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None,
              breakdown: bool = False) -> dict:
@@ -156,7 +162,6 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         if plot is not None:
             from rgbde.viz.plots import error_breakdown_plot
 
-            plot = Path(plot)
-            error_breakdown_plot(result["breakdown"], plot.with_name(plot.stem + "_breakdown.png"),
+            error_breakdown_plot(result["breakdown"], breakdown_plot_path(plot),
                                  title=f"{kind} net on {len(label)} fresh samples (seed {seed}), by factor")
     return result

@@ -126,12 +126,13 @@ def error_breakdown_plot(breakdown: dict, path: str | os.PathLike, *, title: str
         rows = breakdown[name]
         x = np.arange(len(rows))
         labels = [f"{b['lo']:.3g}-{b['hi']:.3g}" for b in rows]
-        for i, (err, unit) in enumerate((("trans_err_mm", "mm"), ("rot_err_deg", "deg"))):
+        for i, (err, quantity, unit) in enumerate((("trans_err_mm", "translation", "mm"),
+                                                   ("rot_err_deg", "rotation", "deg"))):
             ax = axes[i, j]
             ax.bar(x - 0.2, [b[err] for b in rows], 0.4, label="network")
             ax.bar(x + 0.2, [b["zero_" + err] for b in rows], 0.4, label="zero delta", color="0.7")
             ax.set_xticks(x, labels, rotation=30, fontsize=7)
-            ax.set(xlabel=name, ylabel=f"mean {'translation' if i == 0 else 'rotation'} error [{unit}]")
+            ax.set(xlabel=name, ylabel=f"mean {quantity} error [{unit}]")
             ax.grid(axis="y", alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     if title:
