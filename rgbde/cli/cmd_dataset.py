@@ -37,6 +37,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="dataset seed")
     p.add_argument("--shard", default="all/1", help="K/M: write shard K of M (0-based); all/M: every shard")
     p.add_argument("--config", default="paper", help="data scale preset: paper or cpu (input size)")
+    p.add_argument("--object", default=None, metavar="REF",
+                   help="the object the samples show: an embedded name or a folder with an object.json "
+                        "(`rgbde object init MESH --diameter D`); default: the duck")
     p.add_argument("--out", type=Path, required=True, help="dataset folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -50,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     which, num = parse_shard(args.shard)
     cfg = registry.data_config(args.kind, args.config)
     paths = shards.write_dataset(args.out, args.kind, cfg, n=args.n, seed=args.seed, shards=which,
-                                 num_shards=num, progress=not args.no_progress)
+                                 num_shards=num, progress=not args.no_progress, object_ref=args.object)
     for path in paths:
         print(path)
     return 0

@@ -65,6 +65,9 @@ def register(sub) -> None:
 def _weights_args(p) -> None:
     from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
 
+    p.add_argument("--object", default=None, metavar="REF",
+                   help="the tracked object: an embedded name or a folder with an object.json (`rgbde object "
+                        "init`); default: the duck. The weights must have been trained for it")
     p.add_argument("--event-weights", type=Path, default=None, help="event net .safetensors (default: shipped)")
     p.add_argument("--frame-weights", type=Path, default=None, help="RGB-D net .safetensors (default: shipped)")
     p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
@@ -78,7 +81,23 @@ def _weights_args(p) -> None:
 def _factory(name: str, args):
     from rgbde.track.factory import tracker_factory
 
-    return tracker_factory(name, weights=_weights(args), backend=args.backend, threads=args.threads)
+    return tracker_factory(name, weights=_weights(args), backend=args.backend, threads=args.threads,
+                           object_ref=args.object)
+
+
+def _open(path: Path, args):
+    """The sequence at ``path``, refused if it was simulated with another object than ``--object``."""
+    from rgbde.assets import load_object
+    from rgbde.assets.object_model import check_recorded_object
+    from rgbde.io import load_sequence
+
+    seq = load_sequence(path)
+    try:
+        check_recorded_object(seq.meta, load_object(args.object), path)
+    except Exception:
+        seq.close()
+        raise
+    return seq
 
 
 def _weights(args) -> dict:
@@ -86,7 +105,6 @@ def _weights(args) -> dict:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from rgbde.io import load_sequence
     from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
     from rgbde.track.protocol import Protocol
 
@@ -94,13 +112,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     sequences = {}
     try:
         for path in args.data:
-            sequences[_name(path)] = load_sequence(path)
+            sequences[_name(path)] = _open(path, args)
         results = evaluate_sequences(sequences, factories, args.fps, protocol=Protocol.named(args.protocol))
         summary = summarise(results)
         summary["protocol"] = args.protocol
         summary["backend"] = args.backend
         if args.out is not None:
-            _write_outputs(args.out, summary, results, sequences, skip_video=args.no_video)
+            _write_outputs(args.out, summary, results, sequences, skip_video=args.no_video, object_ref=args.object)
     finally:
         for seq in sequences.values():
             seq.close()
@@ -118,8 +136,9 @@ def _name(path: Path) -> str:
     return path.stem if path.suffix else path.name
 
 
-def _write_outputs(out: Path, summary: dict, results, sequences: dict, *, skip_video: bool) -> None:
-    from rgbde.assets import default_object
+def _write_outputs(out: Path, summary: dict, results, sequences: dict, *, skip_video: bool,
+                   object_ref: str | None = None) -> None:
+    from rgbde.assets import load_object
     from rgbde.io.atomic import atomic_write_path
     from rgbde.viz.plots import error_vs_speed_plot, failures_plot
 
@@ -131,7 +150,7 @@ def _write_outputs(out: Path, summary: dict, results, sequences: dict, *, skip_v
     if not skip_video:
         from rgbde.viz.video import overlay_video
 
-        mesh = default_object().mesh
+        mesh = load_object(object_ref).mesh
         for r in results:
             fps = max(r.runs[next(iter(r.runs))])
             overlay_video(sequences[r.name], {t: r.runs[t][fps] for t in r.runs}, out / f"{r.name}_overlay.mp4",
@@ -139,12 +158,11 @@ def _write_outputs(out: Path, summary: dict, results, sequences: dict, *, skip_v
 
 
 def run_track(args: argparse.Namespace) -> int:
-    from rgbde.io import load_sequence
     from rgbde.io.atomic import atomic_write_path
     from rgbde.track.evaluate import track_sequence
     from rgbde.track.protocol import Protocol
 
-    with load_sequence(args.data) as seq:
+    with _open(args.data, args) as seq:
         tracker = _factory(args.tracker, args)(seq)
         if args.realtime:
             return _track_realtime(args, seq, tracker)
@@ -165,10 +183,10 @@ def run_track(args: argparse.Namespace) -> int:
             print(f"wrote {args.out}: {len(run.T_est)} poses; mean error {te_mm:.1f} mm, "
                   f"{run.rot_err_deg[1:].mean():.1f} deg; median {step_ms:.1f} ms per frame ({args.backend})")
         if args.video is not None:
-            from rgbde.assets import default_object
+            from rgbde.assets import load_object
             from rgbde.viz.video import overlay_video
 
-            overlay_video(seq, {args.tracker: run}, args.video, mesh=default_object().mesh)
+            overlay_video(seq, {args.tracker: run}, args.video, mesh=load_object(args.object).mesh)
             print(f"wrote {args.video}")
     return 0
 

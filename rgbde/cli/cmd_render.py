@@ -1,4 +1,4 @@
-"""``rgbde render``: render the default object at a pose to PNG (colour + depth)."""
+"""``rgbde render``: render an object (default: the duck) at a pose to PNG (colour + depth)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 def register(sub) -> None:
     p = sub.add_parser(
         "render",
-        help="render the default object at a pose (RGB PNG + colour-mapped depth PNG)",
-        description="Render the embedded default object at a pose in the Kinect colour camera "
+        help="render the object at a pose (RGB PNG + colour-mapped depth PNG)",
+        description="Render the object (default: the embedded duck; --object) at a pose in the Kinect colour camera "
         "(or the DAVIS346) over an optional background photo. Writes OUT and OUT_depth.png.",
     )
     p.add_argument("--translation", nargs=3, type=float, default=[0.0, 0.0, 0.6], metavar=("X", "Y", "Z"),
@@ -25,13 +25,15 @@ def register(sub) -> None:
                    help="background photo name (see rgbde.assets.background_photos()) or 'none'")
     p.add_argument("--background-distance", type=float, default=1.2, help="background plane distance [m]")
     p.add_argument("--ambient", type=float, default=0.4, help="ambient share of the light in [0, 1]")
+    p.add_argument("--object", default=None, metavar="REF",
+                   help="an embedded object name or a folder with an object.json (default: the duck)")
     p.add_argument("--out", type=Path, default=Path("render.png"), help="output PNG path")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.viz.images import depth_to_colour, write_png
-    from rgbde.assets import background_photo, default_object
+    from rgbde.assets import background_photo, load_object
     from rgbde.geometry import pose_from_rotvec_translation, rad_from_deg
     from rgbde.render import Background, Renderer
     from rgbde.rig import default_event_camera, default_rgb_camera
@@ -41,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     background = None
     if args.background.lower() != "none":
         background = Background(background_photo(args.background), args.background_distance)
-    obj = default_object()
+    obj = load_object(args.object)
     result = Renderer().render(obj.mesh, T_cam_obj, camera, ambient_ratio=args.ambient, background=background)
     out = Path(args.out)
     depth_out = out.with_name(out.stem + "_depth.png")

@@ -12,13 +12,15 @@ def register(sub) -> None:
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
     for kind, text in (
-        ("sequence", "RGB-D frames at the frame rate, events and APS frames of the default object moving "
+        ("sequence", "RGB-D frames at the frame rate, events and APS frames of the object moving "
                      "over a background photo, ground-truth poses; written to our HDF5 layout"),
         ("events", "the same scene, written with events and APS frames in our HDF5 layout "
                    "(RGB-D frames included, at a reduced scale by default)"),
     ):
         q = kinds.add_parser(kind, help=text, description=text)
-        q.add_argument("--object", default="default", choices=["default"], help="the object model (the embedded duck)")
+        q.add_argument("--object", default="default", metavar="REF",
+                       help="the object: an embedded name (default: the duck) or a folder with an object.json "
+                            "(`rgbde object init MESH --diameter D`)")
         q.add_argument("--motion", default="medium", choices=["slow", "medium", "fast", "paper", "custom"],
                        help="named motion (paper: hand-held with bursts up to ~1 m/s and 360 deg/s); "
                             "custom: smooth, with --max-speed and --max-angular-speed")
@@ -66,14 +68,16 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() in (".h5", ".hdf5"):
         path = simulate_sequence(out, config, trajectory=trajectory, overwrite=args.overwrite,
-                                 progress=not args.no_progress)
+                                 progress=not args.no_progress, object_ref=args.object)
     else:
-        path = _simulate_paper_layout(out, config, trajectory, args.overwrite, progress=not args.no_progress)
+        path = _simulate_paper_layout(out, config, trajectory, args.overwrite, progress=not args.no_progress,
+                                      object_ref=args.object)
     print(f"wrote {path}")
     return 0
 
 
-def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool, *, progress: bool = True) -> Path:
+def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool, *, progress: bool = True,
+                           object_ref: str | None = None) -> Path:
     """Simulate into a temporary .h5 beside OUT, then write the paper's folder layout."""
     import os
 
@@ -85,7 +89,8 @@ def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool, *, pr
         raise InputError(out, "exists and is not empty; pass --overwrite to replace it")
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}.h5")
     try:
-        simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True, progress=progress)
+        simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True, progress=progress,
+                          object_ref=object_ref)
         with load_sequence(tmp) as seq:
             save_sequence(seq, out, layout="paper", overwrite=overwrite)
     finally:

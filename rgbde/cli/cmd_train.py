@@ -16,6 +16,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--val", type=Path, help="validation dataset folder (default: hold out part of --data)")
     p.add_argument("--on-the-fly", type=int, metavar="N",
                    help="no dataset on disk: generate N training samples inside the DataLoader workers")
+    p.add_argument("--object", default=None, metavar="REF",
+                   help="with --on-the-fly: the object the samples show (embedded name or a folder with an "
+                        "object.json; default: the duck); with --data: checked against the data's object")
     p.add_argument("--out", type=Path, required=True,
                    help="run folder (log.csv, loss.png, last.pt, best.pt, best.safetensors); "
                         "an existing run there is continued")
@@ -88,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         overrides["init_weights"] = str(args.init.resolve())
     cfg = train_config(args.config, **overrides)
     result = train(args.kind, cfg, out=args.out, data=args.data, val_data=args.val, on_the_fly=args.on_the_fly,
-                   progress=not args.no_progress, stop_after_epochs=args.stop_after)
+                   progress=not args.no_progress, stop_after_epochs=args.stop_after, object_ref=args.object)
     print(f"{result.epochs_done} epochs; best validation loss {result.best_val_loss:.5f}; run in {result.out}")
     return 0
 

@@ -21,6 +21,9 @@ def register(sub) -> None:
                    help="also the errors per quartile of the true motion and of how each sample was made "
                         "(event samples: distance, contrast threshold, ambient ratio, renders); with --plot also "
                         "PNG_breakdown.png beside it")
+    p.add_argument("--object", default=None, metavar="REF",
+                   help="the object the weights were trained for: an embedded name or a folder with an object.json "
+                        "(`rgbde object init`); default: the duck")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -34,11 +37,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
     r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
                  progress=not (args.no_progress or args.json), plot=args.plot,
-                 breakdown=args.breakdown)
+                 breakdown=args.breakdown, object_ref=args.object)
     if args.json:
         print(json.dumps(r, sort_keys=True))
     else:
-        print(f"{r['kind']} net on {r['samples']} fresh samples (seed {r['seed']}), weights {r['weights']}"
+        print(f"{r['kind']} net on {r['samples']} fresh samples of {r['object']} (seed {r['seed']}), "
+              f"weights {r['weights']}"
               + (f" (test time: {r['test_time']})" if r["test_time"] != "none" else ""))
         print(f"  network:    {r['trans_err_mm']:7.2f} mm  {r['rot_err_deg']:6.2f} deg")
         print(f"  zero delta: {r['zero_trans_err_mm']:7.2f} mm  {r['zero_rot_err_deg']:6.2f} deg")

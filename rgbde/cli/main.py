@@ -8,8 +8,8 @@ import sys
 from rgbde.errors import RgbdeError
 
 # Sub-command modules; each has ``register(subparsers)`` and sets ``func``.
-COMMANDS = ("render", "calibrate", "simulate", "convert", "inspect", "dataset", "train", "validate", "export",
-            "evaluate", "bench", "demo")
+COMMANDS = ("object", "render", "calibrate", "simulate", "convert", "inspect", "dataset", "train", "validate",
+            "export", "evaluate", "bench", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
-from rgbde.assets import ObjectModel, background_photo, background_photos, default_object
+from rgbde.assets import ObjectModel, background_photo, background_photos, canonical_ref, default_object, load_object
 from rgbde.geometry import CameraModel
 from rgbde.rig import default_event_camera, default_rgb_camera
 
@@ -65,12 +65,21 @@ class GenerationContext:
         return state
 
 
-_DEFAULT: GenerationContext | None = None
+_CONTEXTS: dict[str, GenerationContext] = {}
+
+
+def context_for(object_ref: str | None = None) -> GenerationContext:
+    """The per-process context of one object (``rgbde.assets.load_object`` ref) and the default rig.
+
+    Created once per object and process: a DataLoader worker given only the
+    ref (a sample maker pickles the ref, not the context) builds the same object.
+    """
+    key = canonical_ref(object_ref)
+    if key not in _CONTEXTS:
+        _CONTEXTS[key] = GenerationContext(load_object(key))
+    return _CONTEXTS[key]
 
 
 def default_context() -> GenerationContext:
     """A per-process context for the default object and rig (created once)."""
-    global _DEFAULT
-    if _DEFAULT is None:
-        _DEFAULT = GenerationContext()
-    return _DEFAULT
+    return context_for(None)

@@ -9,8 +9,9 @@ scheduler makes it, and the shards of one dataset need no coordinator.
 
 Shard file ``<kind>-<K:05d>-of-<M:05d>.shard``: the magic ``RGBDESH1``, an
 8-byte little-endian header length, a JSON header (sorted keys: kind, seed,
-sizes, data config, array layout, per-array statistics, SHA-256 of the
-payload, the generator's ``rendering`` version), then each array C-ordered at a 64-byte aligned offset. Arrays are
+sizes, data config, the object's identity (name, diameter, mesh SHA-256; a
+header without one is of the default object), array layout, per-array
+statistics, SHA-256 of the payload, the generator's ``rendering`` version), then each array C-ordered at a 64-byte aligned offset. Arrays are
 stacked samples: the kind's input keys (float16) and ``label`` ((n, 6)
 float32). Files are written to a temporary sibling and renamed (atomic); an
 existing shard that validates is skipped, so a killed job resumes where it
@@ -59,11 +60,19 @@ def shard_range(n: int, shard: int, num_shards: int) -> tuple[int, int]:
 class SampleMaker:
     """Makes sample ``i`` of a dataset (seeded per index); caches one background draw."""
 
-    def __init__(self, kind: str, cfg, seed: int, ctx=None):
+    def __init__(self, kind: str, cfg, seed: int, ctx=None, *, object_ref: str | None = None):
+        """``object_ref``: the object (``rgbde.assets.load_object`` ref; default: the duck), or ``ctx``'s.
+
+        A pickled maker (a DataLoader worker's) carries the ref, not the
+        context, and rebuilds that object's context in the worker.
+        """
+        from rgbde.assets import canonical_ref
+
         self.spec = registry.kind_spec(kind)
         self.kind = kind
         self.cfg = cfg
         self.seed = int(seed)
+        self.object_ref = ctx.object_model.ref if ctx is not None else canonical_ref(object_ref)
         self._ctx = ctx
         self._generate = self.spec.load("generate")
         self._draw_background = self.spec.load("draw_background") if self.spec.draw_background else None
@@ -73,10 +82,15 @@ class SampleMaker:
     @property
     def ctx(self):
         if self._ctx is None:
-            from rgbde.learn.context import default_context
+            from rgbde.learn.context import context_for
 
-            self._ctx = default_context()
+            self._ctx = context_for(self.object_ref)
         return self._ctx
+
+    @property
+    def object_identity(self) -> dict:
+        """The identity of the object the samples show (``ObjectModel.identity``)."""
+        return self.ctx.object_model.identity()
 
     def __call__(self, index: int, *, return_info: bool = False) -> dict:
         """Sample ``index``; ``return_info`` adds the generator's ``"info"`` (kinds with ``info_factors``;
@@ -209,9 +223,23 @@ def _stats(arrays: dict[str, np.ndarray]) -> dict:
             for name, a in sorted(arrays.items())}
 
 
-def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards: int) -> dict:
+def default_object_identity() -> dict:
+    """The identity of the default object, which shards written before objects were recorded show."""
+    from rgbde.assets import default_object
+
+    return default_object().identity()
+
+
+def shard_object(header: dict) -> dict:
+    """The identity of the object a shard's samples show (a header without one: the default object)."""
+    return header.get("object") or default_object_identity()
+
+
+def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards: int,
+                   object_identity: dict | None = None) -> dict:
     start, stop = shard_range(n, shard, num_shards)
     return {
+        "object": dict(object_identity or default_object_identity()),
         "kind": kind,
         "seed": int(seed),
         "n_total": int(n),
@@ -226,26 +254,31 @@ def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards:
 
 
 def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int, shard: int, num_shards: int,
-                progress: bool = True, maker: SampleMaker | None = None) -> tuple[Path, bool]:
+                progress: bool = True, maker: SampleMaker | None = None,
+                object_ref: str | None = None) -> tuple[Path, bool]:
     """Write shard ``shard`` of ``num_shards`` into ``out_dir``; returns ``(path, written)``.
 
-    An existing file that validates against this dataset is kept (``written`` is
-    False); an invalid one is regenerated.
+    The samples show ``object_ref`` (``rgbde.assets.load_object``; default: the
+    duck) or ``maker``'s object. An existing file that validates against this
+    dataset, object included, is kept (``written`` is False); an invalid one is
+    regenerated.
     """
     from tqdm import tqdm
 
     spec = registry.kind_spec(kind)
     out_dir = Path(out_dir)
     path = out_dir / shard_name(kind, shard, num_shards)
-    header = dataset_header(kind, cfg, n=n, seed=seed, shard=shard, num_shards=num_shards)
+    maker = maker or SampleMaker(kind, cfg, seed, object_ref=object_ref)
+    header = dataset_header(kind, cfg, n=n, seed=seed, shard=shard, num_shards=num_shards,
+                            object_identity=maker.object_identity)
     if path.exists():
+        _refuse_other_object(path, header["object"])
         try:
             validate_shard(path, expect={k: header[k] for k in ("kind", "seed", "n_total", "shard", "num_shards",
                                                                    "config", "rendering")})
             return path, False
         except InputError:
             pass  # regenerate below
-    maker = maker or SampleMaker(kind, cfg, seed)
     keys = (*spec.input_keys, "label")
     columns: dict[str, list] = {k: [] for k in keys}
     for i in tqdm(range(header["start"], header["start"] + header["count"]), desc=path.name, unit="sample",
@@ -266,10 +299,23 @@ def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int
     return path, True
 
 
+def _refuse_other_object(path: Path, identity: dict) -> None:
+    """A readable shard of another object is the user's data, not a broken file: refuse to replace it."""
+    try:
+        found, _ = read_header(path)
+    except InputError:
+        return  # unreadable: regenerated like any invalid shard
+    other = shard_object(found)
+    if other != identity:
+        raise InputError(path, f"holds samples of object {other['name']!r} ({other['mesh_sha256'][:12]}), not "
+                               f"{identity['name']!r} ({identity['mesh_sha256'][:12]}); write this dataset to "
+                               "another --out folder")
+
+
 def write_dataset(out_dir, kind: str, cfg, *, n: int, seed: int, shards: list[int] | None = None,
-                  num_shards: int = 1, progress: bool = True) -> list[Path]:
-    """Write the given shards (default: all) of a dataset, skipping valid existing ones."""
-    maker = SampleMaker(kind, cfg, seed)
+                  num_shards: int = 1, progress: bool = True, object_ref: str | None = None) -> list[Path]:
+    """Write the given shards (default: all) of a dataset of ``object_ref``, skipping valid existing ones."""
+    maker = SampleMaker(kind, cfg, seed, object_ref=object_ref)
     out = []
     for k in (range(num_shards) if shards is None else shards):
         out.append(write_shard(out_dir, kind, cfg, n=n, seed=seed, shard=k, num_shards=num_shards,
@@ -295,6 +341,8 @@ class ShardedData:
     #: What the samples are, folder by folder: ``({"seed", "n_total", "samples"}, ...)``;
     #: a resumed run compares it (folders may move, their samples may not change).
     parts: tuple = ()
+    #: Identity of the object the samples show (``ObjectModel.identity``).
+    object: dict | None = None
 
     def __len__(self) -> int:
         return int(self.offsets[-1])
@@ -330,6 +378,9 @@ def open_dataset(folder: str | os.PathLike, *, kind: str | None = None, check_ha
             if h.get(key) != first.get(key):
                 raise InputError(p, f"shard {key} {h.get(key)!r} differs from {files[0].name}'s "
                                     f"{first.get(key)!r} (mixed datasets in one folder)")
+        if shard_object(h) != shard_object(first):
+            raise InputError(p, f"shard shows object {shard_object(h)['name']!r}, {files[0].name} shows "
+                                f"{shard_object(first)['name']!r} (mixed objects in one folder)")
         m = _NAME.match(p.name)
         if int(m["k"]) != h["shard"] or int(m["m"]) != h["num_shards"] or m["kind"] != h["kind"]:
             raise InputError(p, "file name disagrees with its header")
@@ -356,6 +407,7 @@ def open_dataset(folder: str | os.PathLike, *, kind: str | None = None, check_ha
         offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         stats=stats,
         parts=({"seed": int(first["seed"]), "n_total": int(first["n_total"]), "samples": int(sum(counts))},),
+        object=shard_object(first),
     )
 
 
@@ -379,6 +431,10 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
     for f, d in zip(folders, parts):
         if d.kind != first.kind:
             raise InputError(f, f"dataset is of kind {d.kind!r}, {folders[0]} is {first.kind!r}")
+        if d.object != first.object:
+            raise InputError(f, f"samples of object {d.object['name']!r} ({d.object['mesh_sha256'][:12]}), "
+                                f"{folders[0]} holds {first.object['name']!r} ({first.object['mesh_sha256'][:12]}): "
+                                "one network is trained for one object")
         if d.config != first.config:
             raise InputError(f, f"data configuration differs from {folders[0]}'s (samples of different "
                                 "input size, ranges or scale cannot be trained together)")
@@ -396,4 +452,5 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
         offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         stats={k: {"max_abs": max(d.stats[k]["max_abs"] for d in parts)} for k in first.stats},
         parts=tuple(p for d in parts for p in d.parts),
+        object=first.object,
     )

@@ -184,12 +184,13 @@ class ArrayDataset:
 class OnTheFlySource:
     """``get(i)`` generates sample ``i`` of a dataset (inside each DataLoader worker)."""
 
-    def __init__(self, kind: str, cfg, seed: int, n: int):
+    def __init__(self, kind: str, cfg, seed: int, n: int, object_ref: str | None = None):
         from rgbde.learn.shards import SampleMaker
 
-        self.maker = SampleMaker(kind, cfg, seed)
+        self.maker = SampleMaker(kind, cfg, seed, object_ref=object_ref)
         self.n = int(n)
         self.stats = None
+        self.object = self.maker.object_identity
 
     def __len__(self):
         return self.n
@@ -362,7 +363,7 @@ def _split(n: int, val_fraction: float, group: int) -> tuple[np.ndarray, np.ndar
 
 def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val_data=None,
           on_the_fly: int | None = None, progress: bool = True, stop_after_epochs: int | None = None,
-          dist_: Dist | None = None) -> RunResult:
+          dist_: Dist | None = None, object_ref: str | None = None) -> RunResult:
     """Train ``kind`` with ``cfg``; files go to ``out``; continues a run found there.
 
     Args:
@@ -372,6 +373,9 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         on_the_fly: instead of ``data``, generate this many training samples
             (seed ``cfg.seed``) inside the DataLoader workers, every epoch anew
             from the same indices (so the same samples each epoch).
+        object_ref: the object (``rgbde.assets.load_object`` ref) of the
+            on-the-fly samples; with ``data``, if given, it must be the object
+            the shards show (the weights record the data's object either way).
         stop_after_epochs: stop after this many epochs *of this call* (tests,
             time-boxed runs); the run stays resumable.
     """
@@ -379,7 +383,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     from torch.utils.data import DataLoader
 
     from rgbde.learn import weights as weights_mod
-    from rgbde.learn.shards import open_dataset, open_datasets
+    from rgbde.learn.shards import default_object_identity, open_dataset, open_datasets
 
     spec = registry.kind_spec(kind)
     dist_ = dist_ or init_distributed()
@@ -393,10 +397,11 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     data_cfg = run_data_config(kind, cfg)
     stats = None
     if on_the_fly:
-        source = OnTheFlySource(kind, data_cfg, cfg.seed, on_the_fly)
+        source = OnTheFlySource(kind, data_cfg, cfg.seed, on_the_fly, object_ref)
         train_idx = np.arange(int(on_the_fly))
         val_source = OnTheFlySource(kind, data_cfg, cfg.seed + 1_000_003, max(spec.samples_per_background,
-                                    int(round(on_the_fly * cfg.val_fraction)) or spec.samples_per_background))
+                                    int(round(on_the_fly * cfg.val_fraction)) or spec.samples_per_background),
+                                    object_ref)
         val_idx = np.arange(len(val_source))
     else:
         if data is None:
@@ -405,9 +410,14 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         source = open_datasets(data, kind=kind)
         _check_data_config(source.config, data_cfg, data[0])
         stats = source.stats
+        if object_ref is not None:
+            _check_data_object(source.object, object_ref, data[0])
         if val_data is not None:
             val_source = open_dataset(val_data, kind=kind)
             _check_data_config(val_source.config, data_cfg, val_data)
+            if val_source.object != source.object:
+                raise InputError(val_data, f"validation samples show object {val_source.object['name']!r}, "
+                                           f"the training data {source.object['name']!r}")
             train_idx, val_idx = np.arange(len(source)), np.arange(len(val_source))
         else:
             val_source = source
@@ -454,7 +464,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                 "data": None if data is None else [str(Path(d).resolve()) for d in data],
                 "val_data": None if val_data is None else str(Path(val_data).resolve()),
                 "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_idx)),
-                "datasets": None if data is None else list(source.parts)}
+                "datasets": None if data is None else list(source.parts), "object": source.object}
     rows: list[dict] = []
     start_epoch, best = 0, math.inf
     last = out / "last.pt"
@@ -467,6 +477,11 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                 old, new = ({k: v for k, v in c.items() if k not in RUNTIME_KEYS} for c in (old, new))
             if old != new:
                 raise InputError(out, f"holds a run with a different {key} ({old!r}); use a new --out folder")
+        # Checkpoints written before objects were recorded carry no "object" (they are the duck's).
+        trained_on = state["run"].get("object") or default_object_identity()
+        if trained_on != run_meta["object"]:
+            raise InputError(out, f"holds a run trained for object {trained_on['name']!r}, this data shows "
+                                  f"{run_meta['object']['name']!r}; use a new --out folder")
         # The samples themselves (seed, size, count per folder, in order): another
         # --data list would renumber them and the run would not continue exactly.
         # Checkpoints written before this record existed carry no "datasets".
@@ -561,7 +576,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             _rng_path(out, dist_.rank, epoch - 1).unlink(missing_ok=True)
         if dist_.main:
             meta = weights_mod.training_metadata(kind, data_cfg, model, source_stats=stats,
-                                                 epoch=epoch + 1, val=row)
+                                                 epoch=epoch + 1, val=row, object_identity=source.object)
             if improved:
                 _save_torch({"model": model.state_dict(), "epoch": epoch + 1, "val": row, "run": run_meta},
                             out / "best.pt")
@@ -584,6 +599,15 @@ def run_data_config(kind: str, cfg: TrainConfig):
     """The data configuration a training config asks for (the preset, with ``input_size`` if set)."""
     extra = {"input_size": cfg.input_size} if cfg.input_size else {}
     return registry.data_config(kind, cfg.data_scale, **extra)
+
+
+def _check_data_object(found: dict, object_ref: str, where) -> None:
+    from rgbde.assets import load_object
+
+    obj = load_object(object_ref)
+    if found != obj.identity():
+        raise InputError(where, f"dataset shows object {found['name']!r} ({found['mesh_sha256'][:12]}), not "
+                                f"--object {obj.name!r} ({obj.mesh_sha256[:12]})")
 
 
 def _check_data_config(found: dict, expected, where) -> None:

@@ -83,8 +83,12 @@ def breakdown_plot_path(plot: str | os.PathLike) -> Path:
 
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
              batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None,
-             breakdown: bool = False) -> dict:
+             breakdown: bool = False, object_ref: str | None = None) -> dict:
     """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
+
+    The samples show ``object_ref`` (``rgbde.assets.load_object``; default: the
+    duck), which must be the object the weights were trained for
+    (``rgbde.learn.weights.check_object``).
 
     Returns a dict with ``trans_err_mm``, ``rot_err_deg``, ``zero_trans_err_mm``,
     ``zero_rot_err_deg`` (means over the samples), medians, ``per_axis``
@@ -101,13 +105,14 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
 
     from rgbde.learn.metrics import delta_errors
     from rgbde.learn.shards import SampleMaker
-    from rgbde.learn.weights import load_weights, shipped_path
+    from rgbde.learn.weights import check_object, load_weights, shipped_path
 
     spec = registry.kind_spec(kind)
     path = shipped_path(kind) if weights is None else weights
     model, meta = load_weights(path, kind=kind)
     cfg = registry.config_from_dict(spec.load("config_class"), meta["data_config"], where=f"{path} data_config")
-    maker = SampleMaker(kind, cfg, seed)
+    maker = SampleMaker(kind, cfg, seed, object_ref=object_ref)
+    check_object(meta, maker.ctx.object_model, path)
     preds, labels, infos = [], [], []
     pending = []
 
@@ -140,6 +145,7 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         "kind": kind,
         "weights": str(path),
         "test_time": meta.get("test_time", "none"),
+        "object": maker.ctx.object_model.name,
         "samples": int(samples),
         "seed": int(seed),
         "trans_err_mm": float(t_mm.mean()),

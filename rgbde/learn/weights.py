@@ -47,13 +47,19 @@ def _normalisation(model) -> dict:
     return out
 
 
-def training_metadata(kind: str, data_cfg, model, *, source_stats=None, epoch=None, val=None, ctx=None) -> dict:
-    """The metadata document saved with the weights of a model trained on ``data_cfg``."""
+def training_metadata(kind: str, data_cfg, model, *, source_stats=None, epoch=None, val=None, ctx=None,
+                      object_identity: dict | None = None) -> dict:
+    """The metadata document saved with the weights of a model trained on ``data_cfg``.
+
+    The object is ``object_identity`` (``ObjectModel.identity``: the training
+    data's), else ``ctx``'s, else the default object.
+    """
     from rgbde.assets import default_object
     from rgbde.rig import default_event_camera, default_rgb_camera
 
     spec = registry.kind_spec(kind)
-    obj = ctx.object_model if ctx is not None else default_object()
+    obj = (object_identity if object_identity is not None
+           else (ctx.object_model if ctx is not None else default_object()).identity())
     ev_cam = ctx.event_camera if ctx is not None else default_event_camera()
     rgb_cam = ctx.rgb_camera if ctx is not None else default_rgb_camera()
     cfg = registry.config_to_dict(data_cfg)
@@ -67,8 +73,7 @@ def training_metadata(kind: str, data_cfg, model, *, source_stats=None, epoch=No
         "normalisation": _normalisation(model),
         "dataset_stats": source_stats,
         "data_config": cfg,
-        "object": {"name": obj.name, "diameter_m": float(obj.diameter_m),
-                   "crop_width_m": float(cfg.get("box_width_m") or obj.diameter_m)},
+        "object": {**obj, "crop_width_m": float(cfg.get("box_width_m") or obj["diameter_m"])},
         "event_camera": ev_cam.to_dict(),
         "rgb_camera": rgb_cam.to_dict(),
         "epoch": epoch,
@@ -135,6 +140,23 @@ def checked_metadata(path: str | os.PathLike, *, kind: str | None = None, input_
         raise InputError(path, f"weights were trained for {meta['input_size']}x{meta['input_size']} inputs; "
                                f"got {input_size}x{input_size}")
     return meta
+
+
+def check_object(meta: dict, obj, where) -> None:
+    """Refuse weights trained for another object than ``obj`` (an ``ObjectModel``), naming ``where``.
+
+    Weights that record the object's mesh SHA-256 must match it; older ones
+    (name and diameter only, as the first shipped weights) must match both.
+    """
+    trained = meta.get("object") or {}
+    if "mesh_sha256" in trained:
+        same = trained["mesh_sha256"] == obj.mesh_sha256
+    else:
+        same = trained.get("name") == obj.name and abs(float(trained.get("diameter_m", -1)) - obj.diameter_m) < 1e-6
+    if not same:
+        raise InputError(where, f"weights were trained for object {trained.get('name')!r} "
+                                f"({trained.get('diameter_m')} m), not {obj.name!r} ({obj.diameter_m:g} m): "
+                                "pass the object they were made for (--object), or train weights for this one")
 
 
 def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size: int | None = None,

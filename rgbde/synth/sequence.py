@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from rgbde.assets import background_photo, background_photos, default_object
+from rgbde.assets import background_photo, background_photos, load_object
 from rgbde.geometry import compose
 from rgbde.geometry.conventions import US_PER_S, s_from_us
 from rgbde.rig import Rig, default_rig
@@ -137,8 +137,12 @@ def motion_sample_times(poses_fn, camera, points_obj: np.ndarray, t0_us: int, t1
 
 def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = SequenceConfig(), *,
                       rig: Rig | None = None, trajectory=None,
-                      overwrite: bool = False, progress: bool = True) -> Path:
+                      overwrite: bool = False, progress: bool = True, object_ref: str | None = None) -> Path:
     """Render and simulate a sequence into our HDF5 layout at ``path``; returns the path.
+
+    The object is ``object_ref`` (``rgbde.assets.load_object``: an embedded name
+    or a user's object folder; default: the duck); its name, diameter and mesh
+    SHA-256 go into the sequence's metadata.
 
     Frame ``i`` is at ``t_i = round(i / fps)`` us; the events between frames
     ``i - 1`` and ``i`` are simulated with adaptive sampling, so the event
@@ -168,7 +172,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
     background = Background(photo, config.background_distance_m)
     rgb_camera = rig.rgb_camera if config.rgb_scale == 1.0 else rig.rgb_camera.scaled(config.rgb_scale)
     ev_cam = rig.event_camera
-    obj = default_object()
+    obj = load_object(object_ref)
     renderer = Renderer()
 
     def background_at(t_us: int):
@@ -207,6 +211,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         "config": {k: getattr(config, k) for k in config.__dataclass_fields__},
         "object": obj.name,
         "object_diameter_m": obj.diameter_m,
+        "object_sha256": obj.mesh_sha256,
         "background_photo": photo_name,
         "sync_offset_frames": 0,
         "motion": config.motion,

@@ -14,8 +14,12 @@ TRACKERS = ("frame", "event", "cascade", "icp")
 
 
 def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DEFAULT_BACKEND,
-                    threads: int | None = None):
+                    threads: int | None = None, object_ref: str | None = None):
     """``factory(seq) -> tracker`` for tracker ``name``.
+
+    ``object_ref``: the tracked object (``rgbde.assets.load_object``: an embedded
+    name or a user's object folder; default: the duck). ICP aligns its mesh;
+    the learned trackers render it and refuse weights trained for another.
 
     ``weights`` may map ``"event"``/``"frame"`` to safetensors files
     (default: the shipped ones); ``backend`` runs the networks (``onnx``, the
@@ -24,14 +28,14 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
     """
     if backend not in BACKENDS:
         raise InputError("backend", f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
-    from rgbde.assets import default_object
+    from rgbde.assets import load_object
 
     weights = weights or {}
+    obj = load_object(object_ref)  # early: a bad ref fails before any sequence is read
     if name == "icp":
         from rgbde.track.icp import IcpTracker
 
         def make_icp(seq):
-            obj = default_object()
             return IcpTracker(obj.mesh, obj.diameter_m, seq.rgb_camera)
 
         return make_icp
@@ -39,7 +43,7 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
         from rgbde.track.learned import CascadeTracker, EventTracker, FrameTracker
         from rgbde.track.predictors import load_event_predictor, load_frame_predictor
 
-        opts = {"backend": backend, "threads": threads}
+        opts = {"backend": backend, "threads": threads, "object_ref": obj.ref}
 
         def make_learned(seq):
             if name == "frame":

@@ -108,18 +108,34 @@ class FrameNetPredictor:
 
 
 def load_event_predictor(path, event_camera: CameraModel, *, backend: str = DEFAULT_BACKEND,
-                         threads: int | None = None) -> EventNetPredictor:
-    """The event net from ``path`` (default: the shipped weights) on ``backend``."""
-    from rgbde.learn.weights import shipped_path
+                         threads: int | None = None, object_ref: str | None = None) -> EventNetPredictor:
+    """The event net from ``path`` (default: the shipped weights) on ``backend``.
 
-    net, meta = load_net(path or shipped_path("event"), "event", backend=backend, threads=threads)
+    ``object_ref``: the tracked object (``rgbde.assets.load_object``; default:
+    the duck); weights trained for another object are an ``InputError``.
+    """
+    from rgbde.assets import load_object
+    from rgbde.learn.weights import check_object, shipped_path
+
+    path = path or shipped_path("event")
+    net, meta = load_net(path, "event", backend=backend, threads=threads)
+    check_object(meta, load_object(object_ref), path)
     return EventNetPredictor(net, meta, event_camera)
 
 
 def load_frame_predictor(path, rgb_camera: CameraModel, *, backend: str = DEFAULT_BACKEND,
-                         threads: int | None = None) -> FrameNetPredictor:
-    """The RGB-D net from ``path`` (default: the shipped weights) on ``backend``."""
-    from rgbde.learn.weights import shipped_path
+                         threads: int | None = None, object_ref: str | None = None) -> FrameNetPredictor:
+    """The RGB-D net from ``path`` (default: the shipped weights) on ``backend``.
 
-    net, meta = load_net(path or shipped_path("frame"), "frame", backend=backend, threads=threads)
-    return FrameNetPredictor(net, meta, rgb_camera)
+    ``object_ref``: the tracked object, rendered as the net's image A
+    (``rgbde.assets.load_object``; default: the duck); weights trained for
+    another object are an ``InputError``.
+    """
+    from rgbde.learn.context import context_for
+    from rgbde.learn.weights import check_object, shipped_path
+
+    path = path or shipped_path("frame")
+    net, meta = load_net(path, "frame", backend=backend, threads=threads)
+    ctx = context_for(object_ref)
+    check_object(meta, ctx.object_model, path)
+    return FrameNetPredictor(net, meta, rgb_camera, ctx)
