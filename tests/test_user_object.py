@@ -246,3 +246,14 @@ def test_cli_from_mesh_to_a_tracked_sequence(tmp_path, capsys):
                  "--object", str(tmp_path / "mine")]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["failures"]["icp"]["30"] == 0
+
+
+def test_on_the_fly_training_data_shows_the_object(box_folder):
+    from rgbde.learn.train import OnTheFlySource
+
+    cfg = registry.data_config("frame", "cpu")
+    source = OnTheFlySource("frame", cfg, 4, 3, object_ref=str(box_folder))
+    assert source.object == load_object(box_folder).identity()
+    clone = pickle.loads(pickle.dumps(source))  # as in a spawned DataLoader worker
+    expected = shards.SampleMaker("frame", cfg, 4, object_ref=str(box_folder))(1)
+    np.testing.assert_array_equal(clone.get(1)["b"], expected["b"])

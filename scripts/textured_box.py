@@ -1,0 +1,30 @@
+"""Write a textured box mesh (OBJ + MTL + PNG): the `brick` of docs/objects.md, a stand-in for a user's scan.
+
+Usage: python scripts/textured_box.py OUT_FOLDER
+then:  rgbde object init OUT_FOLDER/brick.obj --diameter 0.15 --name brick
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from PIL import Image
+
+
+def textured_box(folder: Path) -> Path:
+    """A 3 x 2 x 1 (file units) box, subdivided twice, with an 8 x 8 grid of random colours (seed 0)."""
+    box = trimesh.creation.box(extents=(3.0, 2.0, 1.0)).subdivide().subdivide()
+    v = box.vertices
+    uv = np.stack([(v[:, 0] / 3 + 0.5) * 0.7 + (v[:, 2] + 0.5) * 0.3, v[:, 1] / 2 + 0.5], axis=1)
+    texture = (np.random.default_rng(0).random((8, 8, 3)) * 255).astype(np.uint8).repeat(32, 0).repeat(32, 1)
+    box.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(texture))
+    folder.mkdir(parents=True, exist_ok=True)
+    box.export(folder / "brick.obj")
+    return folder / "brick.obj"
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    print(textured_box(Path(sys.argv[1])))
