@@ -20,7 +20,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -125,10 +125,16 @@ def load_object(ref: str | os.PathLike | None = None) -> ObjectModel:
             field, a missing mesh, or a mesh whose diameter no longer matches its
             description (the file changed since ``object.json`` was written).
     """
-    return _load(canonical_ref(ref))
+    key = canonical_ref(ref)
+    if key not in _CACHE:
+        _CACHE[key] = _load(key)
+    return _CACHE[key]
 
 
-@lru_cache(maxsize=None)
+#: Loaded objects by canonical ref (one ``ObjectModel`` per object and process).
+_CACHE: dict[str, ObjectModel] = {}
+
+
 def _load(ref: str) -> ObjectModel:
     if ref in object_names():
         directory = resources.files(_EMBEDDED) / "objects" / ref
@@ -242,7 +248,7 @@ def write_object_description(mesh_path: str | os.PathLike, diameter_m: float, *,
     }
     with atomic_write_path(out) as tmp:
         tmp.write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    _load.cache_clear()  # a cached object of this folder is stale now
+    _CACHE.pop(str(out.parent.resolve()), None)  # a cached object of this folder is stale now
     return out
 
 

@@ -75,8 +75,9 @@ def context_for(object_ref: str | None = None) -> GenerationContext:
     ref (a sample maker pickles the ref, not the context) builds the same object.
     """
     key = canonical_ref(object_ref)
-    if key not in _CONTEXTS:
-        _CONTEXTS[key] = GenerationContext(load_object(key))
+    obj = load_object(key)
+    if key not in _CONTEXTS or _CONTEXTS[key].object_model is not obj:  # new, or its object.json rewritten
+        _CONTEXTS[key] = GenerationContext(obj)
     return _CONTEXTS[key]
 
 
