@@ -110,3 +110,18 @@ def test_bench_text_output_spreads_table_rows_over_lines(capsys):
     assert [line.split()[0] for line in lines] == ["rows[0].case", "rows[0].median_ms", "rows[1].case",
                                                   "rows[1].median_ms", "peers.pyrender.available", "tags"]
     assert lines[1].split()[1] == "1.250" and lines[2].split(None, 1)[1] == "crop"
+
+
+def test_demo_runs_end_to_end_on_a_short_sequence(tmp_path, capsys):
+    """``rgbde demo`` (what ``make demo`` runs), shortened: every step, every output file."""
+    from rgbde.cli.main import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--sequences", "1", "--seconds", "0.3", "--trackers", "icp"]) == 0
+    printed = capsys.readouterr().out
+    assert "| icp |" in printed
+    for name in ("render.png", "render_depth.png", "panel.png", "results.json", "failures.png",
+                 "error_vs_speed.png", "paper_motion_seed1_overlay.mp4"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    results = json.loads((out / "results.json").read_text())
+    assert results["frames"]["30"] == 9 and "icp" in results["failures"]

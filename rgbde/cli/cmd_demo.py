@@ -40,9 +40,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print("1/4 rendering the default object")
-    cmd_render.run(argparse.Namespace(translation=[0.0, 0.0, 0.6], rotvec_deg=[165.0, 45.0, 0.0], camera="kinect",
-                                      background="coffee", background_distance=1.2, ambient=0.4,
-                                      out=out / "render.png"))
+    # Through the real parser, so the render takes every option's default (a new option cannot be missed).
+    from rgbde.cli.main import build_parser
+
+    cmd_render.run(build_parser().parse_args(["render", "--out", str(out / "render.png")]))
 
     print(f"2/4 simulating {args.sequences} sequence(s) of {args.seconds:g} s with the paper's fast hand-held motion")
     paths = []
