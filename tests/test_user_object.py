@@ -257,3 +257,43 @@ def test_on_the_fly_training_data_shows_the_object(box_folder):
     clone = pickle.loads(pickle.dumps(source))  # as in a spawned DataLoader worker
     expected = shards.SampleMaker("frame", cfg, 4, object_ref=str(box_folder))(1)
     np.testing.assert_array_equal(clone.get(1)["b"], expected["b"])
+
+
+def test_event_crop_width_for_larger_objects_goes_from_the_data_into_the_weights(tmp_path, box_folder):
+    from rgbde.cli.cmd_dataset import crop_override
+    from rgbde.learn.train import TrainConfig, run_data_config, train
+    from rgbde.learn.weights import read_metadata
+    from rgbde.track.predictors import EventNetPredictor
+
+    assert crop_override("event", None, None) == {}
+    assert crop_override("event", "0.3", None) == {"box_width_m": 0.3}
+    assert crop_override("event", "object", str(box_folder)) == {"box_width_m": load_object(box_folder).diameter_m}
+    for bad in ("30", "wide"):  # centimetres, or not a number
+        with pytest.raises(InputError, match="width in metres"):
+            crop_override("event", bad, None)
+    with pytest.raises(InputError, match="frame samples crop the object's diameter"):
+        crop_override("frame", "0.3", None)
+    with pytest.raises(InputError, match="the frame net crops"):
+        run_data_config("frame", TrainConfig(data_scale="cpu", box_width_m=0.3))
+
+    size, n = 48, 24
+    cfg = registry.data_config("event", "cpu", input_size=size, box_width_m=0.3)
+    rng = np.random.default_rng(1)
+    arrays = {"spikes": rng.normal(0, 2, (n, 9, size, size)).astype(np.float16),
+              "label": np.tanh(rng.normal(size=(n, 6))).astype(np.float32)}
+    header = shards.dataset_header("event", cfg, n=n, seed=0, shard=0, num_shards=1)
+    header["stats"] = shards._stats(arrays)
+    (tmp_path / "wide").mkdir()
+    (tmp_path / "wide" / shards.shard_name("event", 0, 1)).write_bytes(shards.encode_shard(header, arrays))
+    tiny = TrainConfig(data_scale="cpu", input_size=size, epochs=1, batch_size=8, threads=1, normalisation_samples=8,
+                       val_fraction=0.2)
+    train("event", tiny, out=tmp_path / "run", data=tmp_path / "wide", progress=False)
+    meta = read_metadata(tmp_path / "run" / "best.safetensors")
+    assert meta["data_config"]["box_width_m"] == 0.3 and meta["object"]["crop_width_m"] == 0.3
+    from rgbde.rig import default_event_camera
+
+    assert EventNetPredictor(lambda x: np.zeros(6), meta, default_event_camera()).width_m == 0.3
+    # A config that names another crop box than the data's is refused (the samples would not match it).
+    with pytest.raises(InputError, match="different data config"):
+        train("event", TrainConfig(**{**tiny.__dict__, "box_width_m": 0.207}), out=tmp_path / "run2",
+              data=tmp_path / "wide", progress=False)

@@ -25,6 +25,25 @@ def parse_shard(text: str) -> tuple[list[int] | None, int]:
         raise InputError("--shard", f"expected K/M with 0 <= K < M (or all/M), got {text!r}") from None
 
 
+def crop_override(kind: str, text: str | None, object_ref: str | None) -> dict:
+    """``--crop-width`` as a data-config override: ``{}``, or ``{"box_width_m": metres}``."""
+    if text is None:
+        return {}
+    if kind != "event":
+        raise InputError("--crop-width", f"sets the event crop box; {kind} samples crop the object's diameter")
+    if text == "object":
+        from rgbde.assets import load_object
+
+        return {"box_width_m": float(load_object(object_ref).diameter_m)}
+    try:
+        width = float(text)
+    except ValueError:
+        width = float("nan")
+    if not 0.01 <= width <= 5.0:
+        raise InputError("--crop-width", f"expected a width in metres (0.01-5) or 'object', got {text!r}")
+    return {"box_width_m": width}
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "dataset", help="generate training samples (event spike tensors or RGB-D pairs) into shard files",
@@ -40,6 +59,9 @@ def register(sub) -> None:
     p.add_argument("--object", default=None, metavar="REF",
                    help="the object the samples show: an embedded name or a folder with an object.json "
                         "(`rgbde object init MESH --diameter D`); default: the duck")
+    p.add_argument("--crop-width", default=None, metavar="M|object",
+                   help="event samples: the side of the crop box [m] (default: the paper's 0.207 m, for objects up "
+                        "to about 0.2 m), or 'object' for the object's diameter; training takes it from the data")
     p.add_argument("--out", type=Path, required=True, help="dataset folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -51,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if args.n < 1:
         raise InputError("--n", f"must be >= 1, got {args.n}")
     which, num = parse_shard(args.shard)
-    cfg = registry.data_config(args.kind, args.config)
+    cfg = registry.data_config(args.kind, args.config, **crop_override(args.kind, args.crop_width, args.object))
     paths = shards.write_dataset(args.out, args.kind, cfg, n=args.n, seed=args.seed, shards=which,
                                  num_shards=num, progress=not args.no_progress, object_ref=args.object)
     for path in paths:

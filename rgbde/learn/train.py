@@ -56,6 +56,7 @@ class TrainConfig:
 
     data_scale: str = "paper"
     input_size: int = 0  # 0: the data preset's input size
+    box_width_m: float = 0.0  # event crop box [m]; 0: the dataset's (on the fly: the preset's 0.207 m)
     epochs: int = 40
     batch_size: int = 256
     lr: float = 1e-3
@@ -100,8 +101,8 @@ class TrainConfig:
 
 #: Values of config keys added after a run was started: a stored run without
 #: them ran with these (so it resumes as it began).
-LEGACY_KEYS = {"init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0, "precision": "fp32",
-               "dropout": None, "dihedral": False, "loss": "mse"}
+LEGACY_KEYS = {"box_width_m": 0.0, "init_weights": "", "mirror_prob": 0.0, "precise_bn_samples": 0,
+               "precision": "fp32", "dropout": None, "dihedral": False, "loss": "mse"}
 
 #: Config keys a resumed run may change: speed only, or ``epochs`` (the first E
 #: epochs do not depend on how many follow, so a finished run can be extended).
@@ -408,6 +409,9 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             raise InputError("--data", "give a dataset folder or --on-the-fly N")
         data = [data] if isinstance(data, (str, os.PathLike)) else list(data)
         source = open_datasets(data, kind=kind)
+        if not cfg.box_width_m and "box_width_m" in source.config:
+            # The crop box is the data's (rgbde dataset --crop-width): adopt it.
+            data_cfg = dataclasses.replace(data_cfg, box_width_m=source.config["box_width_m"])
         _check_data_config(source.config, data_cfg, data[0])
         stats = source.stats
         if object_ref is not None:
@@ -596,8 +600,12 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
 
 
 def run_data_config(kind: str, cfg: TrainConfig):
-    """The data configuration a training config asks for (the preset, with ``input_size`` if set)."""
+    """The data configuration a training config asks for (the preset, with ``input_size``, ``box_width_m`` if set)."""
     extra = {"input_size": cfg.input_size} if cfg.input_size else {}
+    if cfg.box_width_m:
+        if kind != "event":
+            raise InputError("box_width_m", f"sets the event crop box; the {kind} net crops the object's diameter")
+        extra["box_width_m"] = float(cfg.box_width_m)
     return registry.data_config(kind, cfg.data_scale, **extra)
 
 
