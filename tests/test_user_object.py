@@ -239,6 +239,9 @@ def test_cli_from_mesh_to_a_tracked_sequence(tmp_path, capsys):
         assert seq.meta["object_sha256"] == load_object(tmp_path / "mine").mesh_sha256
         assert seq.meta["object_diameter_m"] == pytest.approx(0.12, rel=1e-6)
     capsys.readouterr()
+    assert main(["inspect", str(seq_path), "--json"]) == 0
+    inspected = json.loads(capsys.readouterr().out)["object"]
+    assert inspected["name"] == "mine" and inspected["mesh_sha256"] == load_object(tmp_path / "mine").mesh_sha256
     # Without --object the trackers would follow the duck: refused, naming the sequence.
     assert main(["evaluate", "--data", str(seq_path), "--trackers", "icp", "--fps", "30", "--no-video"]) == 2
     assert f"{seq_path}: sequence shows object 'mine'" in capsys.readouterr().err

@@ -36,6 +36,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     with load_sequence(args.path) as seq:
         stats = sequence_stats(seq)
+        if "object" in seq.meta:  # simulated: which object (the trackers' --object must match it)
+            stats["object"] = {"name": seq.meta["object"], "diameter_m": seq.meta.get("object_diameter_m"),
+                               "mesh_sha256": seq.meta.get("object_sha256")}
         if args.png is not None:
             from rgbde.viz.panel import frame_panel
 
