@@ -2,6 +2,7 @@
 
 import json
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,19 +18,15 @@ DIAMETER = 0.15  # metres, the box's space diagonal once scaled
 
 
 def write_box_mesh(folder, offset=(5.0, -2.0, 1.0)):
-    """A textured box (OBJ + MTL + PNG, as trimesh exports them), off-centre in its file's frame."""
-    import trimesh
-    from PIL import Image
+    """scripts/textured_box.py's textured box (OBJ + MTL + PNG), off-centre in its file's frame; returns box.obj."""
+    import importlib.util
 
-    box = trimesh.creation.box(extents=EXTENTS).subdivide().subdivide()
-    box.apply_translation(offset)
-    v = box.vertices - np.asarray(offset)
-    uv = np.stack([(v[:, 0] / 3 + 0.5) * 0.7 + (v[:, 2] + 0.5) * 0.3, v[:, 1] / 2 + 0.5], axis=1)
-    texture = (np.random.default_rng(0).random((8, 8, 3)) * 255).astype(np.uint8).repeat(16, 0).repeat(16, 1)
-    box.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(texture))
+    script = Path(__file__).resolve().parents[1] / "scripts" / "textured_box.py"
+    spec = importlib.util.spec_from_file_location("textured_box", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
     folder.mkdir(parents=True, exist_ok=True)
-    box.export(folder / "box.obj")
-    return folder / "box.obj"
+    return module.textured_box(folder, offset=offset, cell_px=16).rename(folder / "box.obj")
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +71,12 @@ def test_init_refuses_what_it_should(tmp_path, box_folder):
     with pytest.raises(InputError, match="not an object's size in metres"):
         write_object_description(mesh, 15.0 * 100)  # centimetres given as metres
     assert not (tmp_path / "cm" / "object.json").exists()
+    point = tmp_path / "point" / "point.obj"  # every vertex at one place: nothing to scale
+    point.parent.mkdir()
+    point.write_text("v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n")
+    with pytest.raises(InputError, match="mesh has no extent"):
+        write_object_description(point, DIAMETER)
+    assert not (tmp_path / "point" / "object.json").exists()
 
 
 def test_load_names_the_file_and_the_problem(tmp_path):

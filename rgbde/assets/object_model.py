@@ -182,6 +182,11 @@ def normalisation(path, diameter_m: float) -> dict:
     ``diameter_m``. Returns ``{"scale", "offset", "diameter_m", "extents_m",
     "num_triangles"}``, the last three measured on the resulting mesh.
     """
+    return _normalised(path, diameter_m)[0]
+
+
+def _normalised(path, diameter_m: float) -> tuple[dict, Mesh]:
+    """``(normalisation(path, diameter_m), the metric mesh it describes)``."""
     raw = load_mesh(path, scale=1.0)
     if not raw.diameter > 0:
         raise InputError(path, "mesh has no extent (all vertices at one point)")
@@ -199,7 +204,7 @@ def normalisation(path, diameter_m: float) -> dict:
         "diameter_m": mesh.diameter,
         "extents_m": mesh.extents.tolist(),
         "num_triangles": mesh.num_triangles,
-    }
+    }, mesh
 
 
 def write_object_description(mesh_path: str | os.PathLike, diameter_m: float, *, name: str | None = None,
@@ -233,8 +238,7 @@ def write_object_description(mesh_path: str | os.PathLike, diameter_m: float, *,
     out = mesh_path.parent / DESCRIPTION
     if out.exists() and not overwrite:
         raise InputError(out, "exists; pass --force to replace it")
-    geometry = normalisation(mesh_path, diameter_m)
-    mesh = load_mesh(mesh_path, scale=geometry["scale"], offset=geometry["offset"])
+    geometry, mesh = _normalised(mesh_path, diameter_m)
     info = {
         "name": name or mesh_path.stem,
         "mesh": mesh_path.name,

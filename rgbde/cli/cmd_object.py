@@ -43,8 +43,9 @@ def run_init(args: argparse.Namespace) -> int:
     obj = load_object(path.parent)
     print(f"wrote {path}: {obj.name}, diameter {obj.diameter_m:.4f} m, extents "
           + " x ".join(f"{e:.4f}" for e in obj.extents_m) + f" m, {obj.mesh.num_triangles} triangles")
-    info = _describe(obj)
-    if info["appearance"] == "none":
+    from rgbde.assets.object_model import appearance
+
+    if appearance(obj.mesh) == "none":
         print("warning: the mesh has neither a texture nor vertex colours; it renders uniformly grey, so the "
               "event net sees only its silhouette")
     print(f"use it with --object {path.parent}")
