@@ -3,6 +3,7 @@
 import json
 import os
 import socket
+import warnings
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import torch
 
 from rgbde.errors import InputError
 from rgbde.learn import registry, shards
-from rgbde.learn.train import TrainConfig, epoch_order, rank_batches, train, train_config
+from rgbde.learn.train import TrainConfig, cpu_has_native_bf16, epoch_order, rank_batches, train, train_config
 
 SIZE = 48
 
@@ -346,6 +347,38 @@ def test_bf16_training_learns_resumes_exactly_and_validates_in_float32(data, tmp
         train("event", tiny_config(epochs=4, lr_step_epochs=3), out=tmp_path / "a", data=data, progress=False)
     with pytest.raises(InputError, match="precision"):
         tiny_config(precision="fp16")
+
+
+AMX_CPUINFO = """processor\t: 0
+vendor_id\t: GenuineIntel
+flags\t\t: fpu sse sse2 avx2 avx512f avx512_bf16 amx_bf16 amx_tile
+"""
+
+
+def test_native_bf16_is_read_from_the_cpu_flags():
+    """AMX or AVX-512 BF16 counts as native; AVX2 alone does not; no x86 flag list: unknown."""
+    assert cpu_has_native_bf16(AMX_CPUINFO) is True
+    assert cpu_has_native_bf16(AMX_CPUINFO.replace(" avx512_bf16 amx_bf16", "")) is False
+    assert cpu_has_native_bf16(AMX_CPUINFO.replace(" avx512_bf16", "")) is True  # AMX alone
+    assert cpu_has_native_bf16("processor : 0\nFeatures : fp asimd bf16\n") is None  # an ARM CPU
+    assert cpu_has_native_bf16("") is None
+
+
+def test_bf16_training_warns_on_a_cpu_without_native_bf16(data, tmp_path, monkeypatch):
+    """Emulated bf16 is several times slower than fp32: training says so and names the way out."""
+    import rgbde.learn.train as train_mod
+
+    monkeypatch.setattr(train_mod, "cpu_has_native_bf16", lambda cpuinfo=None: False)
+    with pytest.warns(RuntimeWarning, match="--precision fp32"):
+        train("event", tiny_config(precision="bf16", epochs=1), out=tmp_path / "slow", data=data, progress=False)
+    monkeypatch.setattr(train_mod, "cpu_has_native_bf16", lambda cpuinfo=None: True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        train("event", tiny_config(precision="bf16", epochs=1), out=tmp_path / "native", data=data, progress=False)
+    monkeypatch.setattr(train_mod, "cpu_has_native_bf16", lambda cpuinfo=None: False)
+    with warnings.catch_warnings():  # fp32 never warns
+        warnings.simplefilter("error", RuntimeWarning)
+        train("event", tiny_config(epochs=1), out=tmp_path / "fp32", data=data, progress=False)
 
 
 def test_event_net_overfits_under_bf16_autocast(data):

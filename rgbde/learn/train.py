@@ -33,6 +33,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +49,31 @@ from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
 
 #: Training precisions: plain float32, or the forward pass under bfloat16 autocast.
 PRECISIONS = ("fp32", "bf16")
+
+#: /proc/cpuinfo flags of x86 CPUs that compute in bfloat16 natively (AVX-512 BF16, AMX).
+NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
+
+
+def cpu_has_native_bf16(cpuinfo: str | None = None) -> bool | None:
+    """Whether this x86 CPU computes in bfloat16 natively; None where it cannot be told (no /proc/cpuinfo, not x86).
+
+    Without it bf16 autocast emulates: a training step was 7x slower than in
+    float32 on an AMD EPYC with AVX2 only (docs/training.md), 1.8x faster on an
+    Intel CPU with AMX. ``cpuinfo``: the text of /proc/cpuinfo (read if None).
+    """
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return None
+    flags = set()
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "flags":
+            flags.update(value.split())
+    if not flags or "sse2" not in flags:  # not an x86 flag list
+        return None
+    return bool(flags & NATIVE_BF16_FLAGS)
 
 
 @dataclass(frozen=True)
@@ -515,6 +541,10 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         net = DistributedDataParallel(model)
 
     bf16 = cfg.precision == "bf16"
+    if bf16 and device.type == "cpu" and dist_.main and cpu_has_native_bf16() is False:
+        warnings.warn("precision bf16 on a CPU without native bfloat16 (no avx512_bf16 or amx_bf16 flag): "
+                      "autocast emulates it and trains several times slower than fp32 here (7x measured on an "
+                      "AMD EPYC); pass --precision fp32", RuntimeWarning, stacklevel=2)
     epochs_run = 0
     for epoch in range(start_epoch, cfg.epochs):
         if stop_after_epochs is not None and epochs_run >= stop_after_epochs:
