@@ -57,9 +57,9 @@ NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
 def cpu_has_native_bf16(cpuinfo: str | None = None) -> bool | None:
     """Whether this x86 CPU computes in bfloat16 natively; None where it cannot be told (no /proc/cpuinfo, not x86).
 
-    Without it bf16 autocast emulates: a training step was 7x slower than in
-    float32 on an AMD EPYC with AVX2 only (docs/training.md), 1.8x faster on an
-    Intel CPU with AMX. ``cpuinfo``: the text of /proc/cpuinfo (read if None).
+    Without it bf16 autocast emulates: ``rgbde bench train`` on an AMD EPYC with
+    AVX2 only gave 57 -> 10 (event) and 34 -> 5.2 (RGB-D) samples/s from float32
+    to bf16; an Intel CPU with AMX 1.8x faster instead (docs/training.md). ``cpuinfo``: the text of /proc/cpuinfo (read if None).
     """
     if cpuinfo is None:
         try:
@@ -543,8 +543,8 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     bf16 = cfg.precision == "bf16"
     if bf16 and device.type == "cpu" and dist_.main and cpu_has_native_bf16() is False:
         warnings.warn("precision bf16 on a CPU without native bfloat16 (no avx512_bf16 or amx_bf16 flag): "
-                      "autocast emulates it and trains several times slower than fp32 here (7x measured on an "
-                      "AMD EPYC); pass --precision fp32", RuntimeWarning, stacklevel=2)
+                      "autocast emulates it and trains about six times slower than fp32 (measured on an AMD "
+                      "EPYC); pass --precision fp32", RuntimeWarning, stacklevel=2)
     epochs_run = 0
     for epoch in range(start_epoch, cfg.epochs):
         if stop_after_epochs is not None and epochs_run >= stop_after_epochs:
