@@ -4,7 +4,7 @@ Usage: python scripts/textured_box.py OUT_FOLDER
 then:  rgbde object init OUT_FOLDER/brick.obj --diameter 0.15 --name brick
 """
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,6 @@ def textured_box(folder: Path, offset=(0.0, 0.0, 0.0), cell_px: int = 32) -> Pat
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit(__doc__)
-    print(textured_box(Path(sys.argv[1])))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out_folder", type=Path, help="folder for brick.obj, its MTL and PNG (made if missing)")
+    print(textured_box(parser.parse_args().out_folder))

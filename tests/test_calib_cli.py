@@ -177,6 +177,15 @@ def test_depth_command(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["heldout_mae_before_mm"] > 4 and d["heldout_mae_after_mm"] < 1.0
     assert cv2.imread(str(out.with_suffix(".png"))) is not None
+    # A depth map of another size is named (not the IR image it pairs with).
+    small = tmp_path / "depth" / "depth_03.png"
+    cv2.imwrite(str(small), np.zeros((10, 12), np.uint16))
+    capsys.readouterr()
+    rc = run_cli(["calibrate", "depth", "--ir", str(tmp_path / "ir" / "*.png"), "--depth", str(tmp_path / "depth" / "*.png"),
+                  "--camera", str(tmp_path / "depth_cam.json"), "--board", "8x5", "--square", "0.04",
+                  "--out", str(tmp_path / "dc2.json")])
+    assert rc == 2
+    assert f"{small}: depth map is 12x10, the camera in" in capsys.readouterr().err
 
 
 def test_sync_command(tmp_path, capsys):

@@ -477,3 +477,62 @@ def test_atomic_dir(tmp_path):
         (tmp / "b").write_text("2")
     assert sorted(p.name for p in path.iterdir()) == ["b"]
     assert leftovers(tmp_path) == []
+
+
+def test_atomic_write_refuses_a_folder_and_a_file_in_the_way(tmp_path):
+    """A folder where the file should go, or a file where a parent folder should be: named, nothing written."""
+    folder = tmp_path / "taken"
+    folder.mkdir()
+    ran = []
+    with raises_naming(folder, "is a folder"):
+        with atomic_write_path(folder) as tmp:
+            ran.append(tmp)  # refused before the body runs: no work is wasted
+    assert ran == [] and list(folder.iterdir()) == []
+    blocker = tmp_path / "notes.txt"
+    blocker.write_text("mine")
+    with raises_naming(blocker / "sub" / "out.npy", "notes.txt exists and is not a folder"):
+        with atomic_write_path(blocker / "sub" / "out.npy"):
+            pass
+    assert blocker.read_text() == "mine"
+    assert leftovers(tmp_path) == []
+
+
+def test_png_and_video_writers_refuse_bad_paths_and_leave_nothing(tmp_path):
+    from rgbde.viz.images import write_png
+    from rgbde.viz.video import overlay_video
+
+    (tmp_path / "shot.png").mkdir()
+    with raises_naming(tmp_path / "shot.png", "is a folder"):
+        write_png(tmp_path / "shot.png", np.zeros((4, 4, 3), np.uint8))
+    write_png(tmp_path / "ok.png", np.full((4, 4), 7, np.uint8))
+    assert (tmp_path / "ok.png").stat().st_size > 0
+    with raises_naming(tmp_path / "clip.avi", "must end in .mp4"):
+        overlay_video(make_sequence(), {"frame": None}, tmp_path / "clip.avi", mesh=None, renderer=object())
+    assert leftovers(tmp_path) == []
+
+
+def _corrupt(path, offset: int, size: int) -> None:
+    with open(path, "r+b") as f:
+        f.seek(offset)
+        f.write(bytes(np.random.default_rng(0).integers(0, 256, size, dtype=np.uint8)))
+
+
+def test_damaged_hdf5_chunks_and_headers_name_the_file(tmp_path):
+    """Corruption inside a file that still opens: the first read of the damage names the file, no h5py trace."""
+    path = tmp_path / "seq.h5"
+    save_sequence(make_sequence(), path)
+    with h5py.File(path, "r") as f:
+        chunk = f["frames/rgb"].id.get_chunk_info(1)
+        header = h5py.h5o.get_info(f["poses"].id).addr
+    chunk_hit = tmp_path / "chunk.h5"
+    chunk_hit.write_bytes(path.read_bytes())
+    _corrupt(chunk_hit, chunk.byte_offset, chunk.size)
+    with load_sequence(chunk_hit) as seq:
+        seq.frame(0)  # an undamaged chunk still reads
+        with raises_naming(chunk_hit, "is damaged", "/frames/rgb"):
+            seq.frame(1)
+    header_hit = tmp_path / "header.h5"
+    header_hit.write_bytes(path.read_bytes())
+    _corrupt(header_hit, header, 64)
+    with raises_naming(header_hit, "is damaged"):
+        load_sequence(header_hit)

@@ -466,3 +466,17 @@ def test_warm_start_and_precise_bn_use_the_bare_net_of_a_flip_averaged_file(data
     assert read_metadata(tmp_path / "bn.safetensors")["test_time"] == "flip4"
     assert isinstance(load_weights(tmp_path / "bn.safetensors")[0], FlipAveraged)
     capsys.readouterr()
+
+
+def test_a_damaged_checkpoint_is_named_and_left_alone(data, tmp_path):
+    """A run whose last.pt cannot be read: an InputError naming it (restore or move it), the file untouched."""
+    run = tmp_path / "run"
+    run.mkdir()
+    junk = bytes(np.random.default_rng(3).integers(0, 256, 3000, dtype=np.uint8))
+    (run / "last.pt").write_bytes(junk)
+    with pytest.raises(InputError, match="last.pt: cannot be read as a training checkpoint"):
+        train("event", tiny_config(epochs=1), out=run, data=data, progress=False)
+    assert (run / "last.pt").read_bytes() == junk
+    torch.save({"something": 1}, run / "last.pt")
+    with pytest.raises(InputError, match="last.pt: is not an rgbde training checkpoint"):
+        train("event", tiny_config(epochs=1), out=run, data=data, progress=False)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -189,8 +190,8 @@ def read_depth_map(path: str | os.PathLike) -> np.ndarray:
     if path.suffix.lower() == ".npy":
         try:
             d = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise InputError(path, f"cannot be read as a .npy array ({exc})") from None
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(path, f"cannot be read as a .npy array ({exc or 'empty file'})") from None
     else:
         d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if d is None:
@@ -215,8 +216,8 @@ def load_events_file(path: str | os.PathLike) -> np.ndarray:
         raise InputError(path, "no such file")
     try:
         raw = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise InputError(path, f"cannot be read as .npy/.npz ({exc})") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(path, f"cannot be read as .npy/.npz ({exc or 'empty file'})") from None
     if isinstance(raw, np.lib.npyio.NpzFile):
         keys = set(raw.files)
         if {"x", "y", "t", "p"} <= keys:
@@ -249,8 +250,8 @@ def load_timestamps_us(path: str | os.PathLike) -> np.ndarray:
             t = np.asarray(raw).ravel()
         else:
             t = np.loadtxt(path, ndmin=1)
-    except (ValueError, OSError) as exc:
-        raise InputError(path, f"cannot read timestamps ({exc})") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(path, f"cannot read timestamps ({exc or 'empty file'})") from None
     if t.size == 0:
         raise InputError(path, "holds no timestamp")
     return np.rint(t).astype(np.int64)

@@ -64,7 +64,10 @@ class RigConfig:
 
 
 def _load_mapping(path: Path) -> dict:
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(path, "is not a text file (expected a JSON or YAML rig config)") from None
     if path.suffix.lower() == ".json":
         try:
             return json.loads(text)

@@ -6,6 +6,8 @@ import argparse
 import json
 import platform
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -15,7 +17,7 @@ def register(sub) -> None:
         "with peers timed in the same run where they are installed.",
     )
     p.add_argument("stage", nargs="?", default="all", choices=list(_STAGES) + ["all"], help="what to time")
-    p.add_argument("--repeats", type=int, default=None, help="timed repetitions (default: per stage)")
+    p.add_argument("--repeats", type=arg_types.count, default=None, help="timed repetitions (default: per stage)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.cli import arg_types
+
 
 def mm_from_m(x):
     """Metres -> millimetres for printing (``rgbde.geometry``, imported when used)."""
@@ -61,8 +63,8 @@ def register(sub) -> None:
                                    "(T_rgb_depth, T_event_depth, T_event_rgb) by PnP and bundle adjustment, "
                                    "residuals per camera, and the Fig. 3 check image when the config has one.")
     q.add_argument("config", type=Path, help="rig config (YAML or JSON)")
-    q.add_argument("--out", type=Path, default=Path("rig.json"), help="output JSON (default rig.json)")
-    q.add_argument("--report", type=Path, default=None, help="PNG report (default: OUT with .png)")
+    q.add_argument("--out", type=arg_types.output_file, default=Path("rig.json"), help="output JSON (default rig.json)")
+    q.add_argument("--report", type=arg_types.output_file, default=None, help="PNG report (default: OUT with .png)")
     q.add_argument("--yaml", type=Path, default=None, help="OpenCV YAML (default: OUT with .yaml)")
     q.set_defaults(func=run_rig)
 
@@ -76,9 +78,9 @@ def register(sub) -> None:
     q.add_argument("--camera", required=True, type=Path, help="depth camera intrinsics (our JSON: intrinsics, stereo or rig)")
     q.add_argument("--camera-name", default=None, help="camera name inside a stereo/rig JSON (e.g. depth)")
     q.add_argument("--pair-by", choices=["number", "index"], default="number", help="match IR and depth files")
-    q.add_argument("--degree", type=int, default=2, help="polynomial degree (default 2, as the paper)")
-    q.add_argument("--heldout-every", type=int, default=4, help="hold out every N-th view for the test (0: none)")
-    q.add_argument("--window", type=int, default=0, help="depth sampling: 0 bilinear, k: median of (2k+1)^2 pixels")
+    q.add_argument("--degree", type=arg_types.int_at_least(0), default=2, help="polynomial degree (default 2, as the paper)")
+    q.add_argument("--heldout-every", type=arg_types.int_at_least(0), default=4, help="hold out every N-th view for the test (0: none)")
+    q.add_argument("--window", type=arg_types.int_at_least(0), default=0, help="depth sampling: 0 bilinear, k: median of (2k+1)^2 pixels")
     _board_args(q)
     _out_args(q, "depth_correction.json", yaml=False)
     q.set_defaults(func=run_depth)
@@ -88,7 +90,7 @@ def register(sub) -> None:
                                    "events, delta is also estimated by correlating the event rate with the "
                                    "RGB-D frame-difference energy, and the agreement reported.")
     q.add_argument("--timestamps", required=True, type=Path, help="RGB-D frame timestamps [us] (.npy or text)")
-    q.add_argument("--fps", type=float, default=30.0, help="RGB-D frame rate (default 30)")
+    q.add_argument("--fps", type=arg_types.positive_float, default=30.0, help="RGB-D frame rate (default 30)")
     q.add_argument("--frames", default=None, help="RGB-D frames: .npy/.npz (N, H, W[, C]) or a quoted image glob")
     q.add_argument("--events", type=Path, default=None, help="events .npz (x, y, t [us], p) or the paper's N x 4")
     q.add_argument("--window-starts", type=Path, default=None,
@@ -130,7 +132,7 @@ def _board_args(q, required: bool = True) -> None:
                    help="corner refinement: saddle-point fit after cornerSubPix (default) or cornerSubPix only")
     q.add_argument("--max-blur-px", type=float, default=3.0,
                    help="reject views whose edges are blurred more than this Gaussian sigma [px] (default 3; 0: keep all)")
-    q.add_argument("--min-views", type=int, default=4, help="fewest usable views per camera (default 4)")
+    q.add_argument("--min-views", type=arg_types.count, default=4, help="fewest usable views per camera (default 4)")
 
 
 def _model_args(q) -> None:
@@ -139,8 +141,8 @@ def _model_args(q) -> None:
 
 
 def _out_args(q, default: str, yaml: bool = True) -> None:
-    q.add_argument("--out", type=Path, default=Path(default), help=f"output JSON (default {default})")
-    q.add_argument("--report", type=Path, default=None, help="PNG report (default: OUT with .png)")
+    q.add_argument("--out", type=arg_types.output_file, default=Path(default), help=f"output JSON (default {default})")
+    q.add_argument("--report", type=arg_types.output_file, default=None, help="PNG report (default: OUT with .png)")
     if yaml:
         q.add_argument("--yaml", type=Path, default=None, help="OpenCV YAML (default: OUT with .yaml)")
 
@@ -327,8 +329,12 @@ def run_depth(args: argparse.Namespace) -> int:
         k = view_key(p, pair_by=args.pair_by, index=i)
         if k not in depth_by_key:
             raise InputError(p, f"no depth map pairs with it (view {k}); depth files: {len(depth_paths)}")
+        depth = read_depth_map(depth_by_key[k])
+        if depth.shape != (camera.height, camera.width):
+            raise InputError(depth_by_key[k], f"depth map is {depth.shape[1]}x{depth.shape[0]}, the camera in "
+                                              f"{args.camera} is {camera.width}x{camera.height}")
         obs.append(good[p])
-        maps.append(read_depth_map(depth_by_key[k]))
+        maps.append(depth)
     _print_detections(detections, target)
     calib = calibrate_depth(maps, camera, obs, degree=args.degree, heldout_every=args.heldout_every, window=args.window)
     out, report, _ = _paths(args)
@@ -386,10 +392,15 @@ def _load_frames(spec: str) -> np.ndarray:
 
     p = Path(spec)
     if p.suffix.lower() in (".npy", ".npz") and p.is_file():
-        raw = np.load(p, allow_pickle=False)
-        if isinstance(raw, np.lib.npyio.NpzFile):
-            raw = raw[raw.files[0]]
-        a = np.asarray(raw)
+        import zipfile
+
+        try:
+            raw = np.load(p, allow_pickle=False)
+            if isinstance(raw, np.lib.npyio.NpzFile):
+                raw = raw[raw.files[0]]
+            a = np.asarray(raw)
+        except (ValueError, OSError, EOFError, IndexError, zipfile.BadZipFile) as exc:
+            raise InputError(p, f"cannot be read as frames ({exc or 'empty file'})") from None
         if a.ndim == 4 and a.shape[-1] == 4:  # the paper's BGR + depth
             a = a[..., :3]
         return a

@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -27,9 +29,9 @@ def register(sub) -> None:
                    help="ground truth, one per capture: (N, 4, 4) T_rgb_obj [m, OpenCV axes] or the paper's (N, 6)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT",
                    help="sequence .h5 file or paper-layout folder; or, without --kinect, the event file to write")
-    p.add_argument("--sensor-size", type=int, nargs=2, metavar=("W", "H"),
+    p.add_argument("--sensor-size", type=arg_types.count, nargs=2, metavar=("W", "H"),
                    help="event sensor size, for event files that do not store it")
-    p.add_argument("--max-frames", type=int, help="keep only the first N captures")
+    p.add_argument("--max-frames", type=arg_types.count, help="keep only the first N captures")
     p.add_argument("--no-aps", action="store_true", help="do not copy the APS frames of an AEDAT 4 file")
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from rgbde.cli import arg_types
 from rgbde.errors import InputError
 
 
@@ -53,7 +53,7 @@ def register(sub) -> None:
                     "(xargs -P, an array job).")
     p.add_argument("kind", choices=["event", "frame"], help="which network the samples train")
     p.add_argument("--n", type=int, required=True, help="total number of samples of the dataset")
-    p.add_argument("--seed", type=int, default=0, help="dataset seed")
+    p.add_argument("--seed", type=arg_types.seed, default=0, help="dataset seed")
     p.add_argument("--shard", default="all/1", help="K/M: write shard K of M (0-based); all/M: every shard")
     p.add_argument("--config", default="paper", help="data scale preset: paper or cpu (input size)")
     p.add_argument("--object", default=None, metavar="REF",
@@ -62,7 +62,7 @@ def register(sub) -> None:
     p.add_argument("--crop-width", default=None, metavar="M|object",
                    help="event samples: the side of the crop box [m] (default: the paper's 0.207 m, for objects up "
                         "to about 0.2 m), or 'object' for the object's diameter; training takes it from the data")
-    p.add_argument("--out", type=Path, required=True, help="dataset folder")
+    p.add_argument("--out", type=arg_types.output_folder, required=True, help="dataset folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

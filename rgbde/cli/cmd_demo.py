@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="simulate fast-motion sequences, track them (frame, cascade, icp), "
@@ -19,10 +21,10 @@ def register(sub) -> None:
                        description="Render the default object, simulate fast-motion RGB-D-E sequences with "
                        "ground truth, run the frame, cascade and icp trackers with the shipped weights, and "
                        "write the failure table, plots and an overlay video into OUT.")
-    p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder")
+    p.add_argument("--out", type=arg_types.output_folder, default=Path("demo_out"), help="output folder")
     p.add_argument("--sequences", type=int, default=2, help="number of simulated sequences")
-    p.add_argument("--seconds", type=float, default=4.0, help="duration of each sequence [s]")
-    p.add_argument("--seed", type=int, default=1, help="seed of the first sequence (the others follow)")
+    p.add_argument("--seconds", type=arg_types.positive_float, default=4.0, help="duration of each sequence [s]")
+    p.add_argument("--seed", type=arg_types.seed, default=1, help="seed of the first sequence (the others follow)")
     p.add_argument("--trackers", default="frame,cascade,icp", help="comma-separated trackers")
     p.set_defaults(func=run)
 

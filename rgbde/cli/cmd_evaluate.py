@@ -8,11 +8,16 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.cli import arg_types
+from rgbde.errors import InputError
 from rgbde.geometry.conventions import mm_from_m
 
 
 def _trackers(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated tracker names, got {text!r}")
+    return names
 
 
 def register(sub) -> None:
@@ -31,13 +36,13 @@ def register(sub) -> None:
                    help="sequences (.h5 or paper-layout folders); repeat or list several")
     p.add_argument("--trackers", type=_trackers, default=["frame", "cascade", "icp"],
                    help="comma-separated: frame, event, cascade, icp")
-    p.add_argument("--fps", type=lambda s: [int(x) for x in s.split(",")], default=[30, 15, 10],
+    p.add_argument("--fps", type=arg_types.positive_int_list, default=[30, 15, 10],
                    help="frame rates, comma-separated (default 30,15,10)")
     p.add_argument("--protocol", choices=PROTOCOLS, default="paper",
                    help="paper (default); released: the authors' script (0.3 m, reset after 7 failures); "
                         "continuous: the paper's thresholds with every event since the previous frame, "
                         "stepped through in 33 ms pieces")
-    p.add_argument("--out", type=Path, default=None, help="folder for results.json, plots and videos")
+    p.add_argument("--out", type=arg_types.output_folder, default=None, help="folder for results.json, plots and videos")
     _weights_args(p)
     p.add_argument("--no-video", action="store_true", help="skip the overlay videos")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -48,12 +53,12 @@ def register(sub) -> None:
                        "(no resets) and save the poses T_rgb_obj as (N, 4, 4) .npy.")
     q.add_argument("--data", type=Path, required=True, help="sequence (.h5 or paper-layout folder)")
     q.add_argument("--tracker", default="cascade", help="frame, event, cascade or icp")
-    q.add_argument("--out", type=Path, required=True, help="output .npy of poses")
-    q.add_argument("--video", type=Path, default=None, help="also write an overlay MP4")
+    q.add_argument("--out", type=arg_types.output_file, required=True, help="output .npy of poses")
+    q.add_argument("--video", type=arg_types.mp4_file, default=None, help="also write an overlay MP4")
     q.add_argument("--realtime", action="store_true",
                    help="replay the sequence at its recorded rate through the streaming tracker (event packets "
                         "and frames as they arrive); report dropped frames, latency percentiles and peak memory")
-    q.add_argument("--speed", type=float, default=1.0, help="replay speed factor for --realtime (default 1)")
+    q.add_argument("--speed", type=arg_types.positive_float, default=1.0, help="replay speed factor for --realtime (default 1)")
     q.add_argument("--protocol", choices=["paper", "continuous"], default="paper",
                    help="which events each frame is tracked with: paper (default), the 33 ms before it; "
                         "continuous, every event since the previous tracked frame (33 ms pieces)")
@@ -73,7 +78,7 @@ def _weights_args(p) -> None:
     p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                    help=f"how the networks run: onnx (ONNX Runtime, the fast path) or torch (eager, the "
                         f"reference); default {DEFAULT_BACKEND}")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=arg_types.count, default=None,
                    help="intra-op threads per network (default: RGBDE_THREADS, else OMP_NUM_THREADS, "
                         "else min(2, cores))")
 
@@ -93,6 +98,9 @@ def _open(path: Path, args):
 
     seq = load_sequence(path)
     try:
+        if seq.T_rgb_obj is None:
+            raise InputError(path, "has no ground-truth poses; evaluate and track need them (to score, and to "
+                                   "start the tracker)")
         check_recorded_object(seq.meta, load_object(args.object), path)
     except Exception:
         seq.close()

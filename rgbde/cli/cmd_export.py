@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser("export", help="export network weights to ONNX (checked against PyTorch)",
@@ -13,8 +15,8 @@ def register(sub) -> None:
                                    "PyTorch.")
     p.add_argument("kind", choices=["event", "frame"], help="which network")
     p.add_argument("--weights", type=Path, help="weights file (default: rgbde/weights/<kind>.safetensors)")
-    p.add_argument("--out", type=Path, required=True, help="output .onnx file")
-    p.add_argument("--atol", type=float, default=1e-3, help="largest accepted output difference")
+    p.add_argument("--out", type=arg_types.output_file, required=True, help="output .onnx file")
+    p.add_argument("--atol", type=arg_types.nonnegative_float, default=1e-3, help="largest accepted output difference")
     p.set_defaults(func=run)
 
 

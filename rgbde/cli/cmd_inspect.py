@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -19,7 +21,7 @@ def register(sub) -> None:
                    help="a sequence (.h5 or paper-layout folder) or a recording: Azure Kinect .mkv, "
                         "DAVIS .aedat4, DSEC-style events .h5, RPG events .txt")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.add_argument("--png", type=Path, default=None,
+    p.add_argument("--png", type=arg_types.output_file, default=None,
                    help="also draw a panel (events, last timestamps, RGB, depth) of --frame to this PNG")
     p.add_argument("--frame", type=int, default=-1, help="frame index for --png (default: the last)")
     p.set_defaults(func=run)

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -27,7 +29,7 @@ def register(sub) -> None:
     p.add_argument("--ambient", type=float, default=0.4, help="ambient share of the light in [0, 1]")
     p.add_argument("--object", default=None, metavar="REF",
                    help="an embedded object name or a folder with an object.json (default: the duck)")
-    p.add_argument("--out", type=Path, default=Path("render.png"), help="output PNG path")
+    p.add_argument("--out", type=arg_types.output_file, default=Path("render.png"), help="output PNG path")
     p.set_defaults(func=run)
 
 

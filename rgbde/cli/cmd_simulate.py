@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate sequences (RGB-D frames, events, APS, ground-truth poses)",
@@ -26,24 +28,24 @@ def register(sub) -> None:
                             "custom: smooth, with --max-speed and --max-angular-speed")
         q.add_argument("--trajectory", default="random",
                        help="'random' (the --motion, seeded) or an .npz with t_us (K,) and T_rgb_obj (K, 4, 4)")
-        q.add_argument("--seconds", type=float, default=1.0, help="duration [s]")
-        q.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes of data)")
-        q.add_argument("--fps", type=float, default=30.0, help="RGB-D and APS frame rate [Hz]")
-        q.add_argument("--max-speed", type=float, default=0.3, help="peak object speed of a random trajectory [m/s]")
-        q.add_argument("--max-angular-speed", type=float, default=90.0,
+        q.add_argument("--seconds", type=arg_types.positive_float, default=1.0, help="duration [s]")
+        q.add_argument("--seed", type=arg_types.seed, default=0, help="random seed (same seed, same bytes of data)")
+        q.add_argument("--fps", type=arg_types.frame_rate, default=30.0, help="RGB-D and APS frame rate [Hz]")
+        q.add_argument("--max-speed", type=arg_types.positive_float, default=0.3, help="peak object speed of a random trajectory [m/s]")
+        q.add_argument("--max-angular-speed", type=arg_types.positive_float, default=90.0,
                        help="peak angular speed of a random trajectory [deg/s]")
-        q.add_argument("--contrast", type=float, default=0.18, help="contrast threshold [log intensity]")
+        q.add_argument("--contrast", type=arg_types.positive_float, default=0.18, help="contrast threshold [log intensity]")
         q.add_argument("--no-noise", action="store_true", help="leave out the DAVIS white noise")
-        q.add_argument("--rgb-scale", type=float, default=1.0 if kind == "sequence" else 0.25,
+        q.add_argument("--rgb-scale", type=arg_types.positive_float, default=1.0 if kind == "sequence" else 0.25,
                        help="scale of the 1280x720 colour camera (0.5 = 640x360)")
-        q.add_argument("--exposure", type=float, default=0.008 if kind == "sequence" else 0.0,
+        q.add_argument("--exposure", type=arg_types.nonnegative_float, default=0.008 if kind == "sequence" else 0.0,
                        help="RGB exposure for motion blur [s] (0 = none)")
         q.add_argument("--ideal-depth", action="store_true",
                        help="perfect depth instead of the Kinect-like model (bias, noise, holes, mm steps)")
         q.add_argument("--uncalibrated-depth", action="store_true",
                        help="keep the Kinect-like model's depth bias (by default it is removed by the "
                             "correction a depth calibration of the sensor finds, as for a calibrated rig)")
-        q.add_argument("--background-sway", type=float, default=0.0, metavar="PX_PER_S",
+        q.add_argument("--background-sway", type=arg_types.nonnegative_float, default=0.0, metavar="PX_PER_S",
                        help="sway the background horizontally (sinusoid, 2 s period) with this peak speed in "
                             "event-camera pixels per second: clutter that fires events (default 0: static)")
         q.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("kind", choices=["event", "frame"], help="which network")
@@ -14,23 +16,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="dataset folder from `rgbde dataset`; repeat to train on several (same data config, "
                         "e.g. fresh rounds of fine-tuning data)")
     p.add_argument("--val", type=Path, help="validation dataset folder (default: hold out part of --data)")
-    p.add_argument("--on-the-fly", type=int, metavar="N",
+    p.add_argument("--on-the-fly", type=arg_types.count, metavar="N",
                    help="no dataset on disk: generate N training samples inside the DataLoader workers")
     p.add_argument("--object", default=None, metavar="REF",
                    help="with --on-the-fly: the object the samples show (embedded name or a folder with an "
                         "object.json; default: the duck); with --data: checked against the data's object")
-    p.add_argument("--out", type=Path, required=True,
+    p.add_argument("--out", type=arg_types.output_folder, required=True,
                    help="run folder (log.csv, loss.png, last.pt, best.pt, best.safetensors); "
                         "an existing run there is continued")
     p.add_argument("--init", type=Path, metavar="WEIGHTS",
                    help="warm start (fine-tune) from a weights file of this kind and input size; "
                         "keeps its normalisation")
-    p.add_argument("--epochs", type=int, help="override the config's epoch count")
-    p.add_argument("--workers", type=int, help="override the config's DataLoader workers")
-    p.add_argument("--threads", type=int, help="override the config's torch threads per process")
+    p.add_argument("--epochs", type=arg_types.count, help="override the config's epoch count")
+    p.add_argument("--workers", type=arg_types.int_at_least(0), help="override the config's DataLoader workers")
+    p.add_argument("--threads", type=arg_types.count, help="override the config's torch threads per process")
     p.add_argument("--precision", choices=["fp32", "bf16"],
                    help="override the config's training precision (bf16: autocast, fastest on CPUs with AMX)")
-    p.add_argument("--stop-after", type=int, metavar="E", help="stop after E epochs of this call (resumable)")
+    p.add_argument("--stop-after", type=arg_types.count, metavar="E", help="stop after E epochs of this call (resumable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -51,9 +53,9 @@ def register(sub) -> None:
     q.add_argument("kind", choices=["event", "frame"], help="which network")
     q.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
     q.add_argument("--data", type=Path, required=True, help="dataset folder from `rgbde dataset` (same input size)")
-    q.add_argument("--samples", type=int, default=2048, help="training samples to average over (default 2048)")
-    q.add_argument("--seed", type=int, default=0, help="which samples (default 0)")
-    q.add_argument("--out", type=Path, required=True, help="output weights file")
+    q.add_argument("--samples", type=arg_types.count, default=2048, help="training samples to average over (default 2048)")
+    q.add_argument("--seed", type=arg_types.seed, default=0, help="which samples (default 0)")
+    q.add_argument("--out", type=arg_types.output_file, required=True, help="output weights file")
     q.set_defaults(func=run_precise_bn)
 
     t = sub.add_parser("test-time", help="set how a weights file's net runs at test time (view averaging)",
@@ -67,7 +69,7 @@ def register(sub) -> None:
     t.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
     t.add_argument("--mode", choices=["none", "mirror", "flip4", "d4"], required=True,
                    help="test-time mode (passes of the net per input: 1, 2, 4, 8)")
-    t.add_argument("--out", type=Path, required=True, help="output weights file (may be --weights itself)")
+    t.add_argument("--out", type=arg_types.output_file, required=True, help="output weights file (may be --weights itself)")
     t.set_defaults(func=run_test_time)
 
 

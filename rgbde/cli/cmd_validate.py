@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser("validate", help="check trained weights on fresh samples against the zero-delta predictor",
@@ -14,9 +16,9 @@ def register(sub) -> None:
                                    "[deg] of the predicted pose deltas, and those of predicting no motion.")
     p.add_argument("kind", choices=["event", "frame"], help="which network")
     p.add_argument("--samples", type=int, default=500, help="number of fresh samples")
-    p.add_argument("--seed", type=int, default=123, help="seed of the fresh samples")
+    p.add_argument("--seed", type=arg_types.seed, default=123, help="seed of the fresh samples")
     p.add_argument("--weights", type=Path, help="weights file (default: the shipped rgbde/weights/<kind>.safetensors)")
-    p.add_argument("--plot", type=Path, metavar="PNG", help="also plot predicted vs true delta per axis")
+    p.add_argument("--plot", type=arg_types.output_file, metavar="PNG", help="also plot predicted vs true delta per axis")
     p.add_argument("--breakdown", action="store_true",
                    help="also the errors per quartile of the true motion and of how each sample was made "
                         "(event samples: distance, contrast threshold, ambient ratio, renders); with --plot also "

@@ -31,6 +31,16 @@ from rgbde.errors import InputError, check_shape
 DISTORTION_MODELS: dict[str, int] = {"none": 0, "k1k2": 2, "5": 5, "rational": 8}
 
 
+def _number(name: str, value, convert):
+    """``convert(value)`` for a camera field; text, lists and None are an ``InputError`` naming the field."""
+    if isinstance(value, (str, bytes, bool)) or value is None:
+        raise InputError(name, f"must be a number, got {value!r}")
+    try:
+        return convert(value)
+    except (TypeError, ValueError):
+        raise InputError(name, f"must be a number, got {value!r}") from None
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """Intrinsics of one camera: image size [px], focal lengths and centre [px], distortion.
@@ -56,14 +66,14 @@ class CameraModel:
                 "distortion", f"unknown distortion model {self.distortion!r}; expected one of {sorted(DISTORTION_MODELS)}"
             )
         n = DISTORTION_MODELS[self.distortion]
-        coeffs = tuple(float(c) for c in self.coeffs)
+        coeffs = tuple(_number("coeffs", c, float) for c in self.coeffs)
         if len(coeffs) != n:
             raise InputError("coeffs", f"distortion model {self.distortion!r} takes {n} coefficients, got {len(coeffs)}")
         object.__setattr__(self, "coeffs", coeffs)
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "width", _number("width", self.width, int))
+        object.__setattr__(self, "height", _number("height", self.height, int))
         for name in ("fx", "fy", "cx", "cy"):
-            value = float(getattr(self, name))
+            value = _number(name, getattr(self, name), float)
             if not np.isfinite(value):
                 raise InputError(name, f"must be finite, got {value}")
             object.__setattr__(self, name, value)
@@ -251,7 +261,7 @@ class CameraModel:
         except KeyError as exc:
             raise InputError(where, f"camera description lacks key {exc.args[0]!r}") from None
         except InputError as exc:
-            raise InputError(where, exc.problem) from None
+            raise InputError(where, f"{exc.where}: {exc.problem}") from None
 
     @classmethod
     def from_opencv(cls, K: np.ndarray, dist: np.ndarray, width: int, height: int) -> "CameraModel":

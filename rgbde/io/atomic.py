@@ -58,8 +58,20 @@ def commit_file(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
     tmp = Path(tmp)
     if not tmp.is_file():
         raise InputError(path, f"nothing was written (temporary file {tmp.name} is missing)")
+    if Path(path).is_dir():
+        raise InputError(path, "is a folder; expected a file path")
     fsync_tree(tmp)
     os.replace(tmp, path)
+
+
+def make_parent_folders(path: str | os.PathLike) -> None:
+    """Create ``path``'s missing parent folders; a parent that exists as a file is an ``InputError``."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        blocker = next((p for p in path.parents if p.exists() and not p.is_dir()), path.parent)
+        raise InputError(path, f"cannot make its folder: {blocker} exists and is not a folder") from None
 
 
 def check_can_write_file(path: str | os.PathLike, *, overwrite: bool) -> Path:
@@ -68,7 +80,7 @@ def check_can_write_file(path: str | os.PathLike, *, overwrite: bool) -> Path:
     if path.is_dir():
         raise InputError(path, "is a folder; expected a file path")
     if path.exists() and not overwrite:
-        raise InputError(path, "already exists; pass overwrite=True to replace it")
+        raise InputError(path, "already exists; pass --overwrite (overwrite=True from Python) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
 
@@ -82,7 +94,9 @@ def atomic_write_path(path: str | os.PathLike) -> Iterator[Path]:
     Missing parent folders are created.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.is_dir():
+        raise InputError(path, "is a folder; expected a file path")
+    make_parent_folders(path)
     tmp = temp_sibling(path)
     remove_path(tmp)  # a leftover of an earlier crash of a process with our pid
     try:
@@ -110,7 +124,7 @@ def atomic_dir(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[
     if path.exists() and not path.is_dir():
         raise InputError(path, "exists and is not a folder")
     if _is_nonempty_dir(path) and not overwrite:
-        raise InputError(path, "folder exists and is not empty; pass overwrite=True to replace it")
+        raise InputError(path, "folder exists and is not empty; pass --overwrite (overwrite=True from Python) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_sibling(path)
     remove_path(tmp)

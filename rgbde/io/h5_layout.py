@@ -116,8 +116,18 @@ class H5Handle:
         f = self.get()
         ds = self._datasets.get(name)
         if ds is None:
-            ds = self._datasets[name] = f[name]
+            try:
+                ds = self._datasets[name] = f[name]
+            except KeyError as exc:
+                raise InputError(self.path, f"is damaged: cannot open /{name} ({exc})") from None
         return ds
+
+    def read(self, name: str, key) -> np.ndarray:
+        """``dataset(name)[key]`` as an array; a damaged chunk is an ``InputError`` naming the file."""
+        try:
+            return np.asarray(self.dataset(name)[key])
+        except (OSError, RuntimeError) as exc:
+            raise InputError(self.path, f"is damaged: cannot read /{name.lstrip('/')} ({exc})") from None
 
     def close(self) -> None:
         if self._file is not None and self._pid == os.getpid():
@@ -163,7 +173,7 @@ class H5Frames:
             if not -len(self) <= key < len(self):
                 raise IndexError(f"frame {key} out of range for {len(self)} frames")
             key %= len(self)
-        return np.asarray(self._handle.dataset(self._name)[key])
+        return self._handle.read(self._name, key)
 
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
         a = self[:]
@@ -201,7 +211,7 @@ class H5EventSource:
         return self._t_range
 
     def _read_t(self, i0: int, i1: int) -> np.ndarray:
-        return self._handle.dataset("events/t")[i0:i1]
+        return self._handle.read("events/t", slice(i0, i1))
 
     def window(self, t0_us: int, t1_us: int) -> np.ndarray:
         if t1_us <= t0_us:
@@ -215,7 +225,7 @@ class H5EventSource:
         out = np.empty(max(0, i1 - i0), dtype=EVENT_DTYPE)
         if out.size:
             for name in EVENT_FIELDS:
-                out[name] = self._handle.dataset(f"events/{name}")[i0:i1]
+                out[name] = self._handle.read(f"events/{name}", slice(i0, i1))
         return out
 
     def close(self) -> None:
@@ -298,6 +308,9 @@ def load_h5_sequence(path: str | os.PathLike, *, lazy: bool = True, check_events
             handle.close()
         seq.validate(path, check_events=check_events)
         return seq
+    except (KeyError, OSError, RuntimeError) as exc:  # h5py's errors for damaged object headers and chunks
+        handle.close()
+        raise InputError(path, f"is damaged: HDF5 could not read it ({exc})") from None
     except BaseException:
         handle.close()
         raise

@@ -31,7 +31,10 @@ import dataclasses
 import importlib
 import json
 import math
+import numbers
 from dataclasses import dataclass
+
+import numpy as np
 
 from rgbde.errors import InputError
 
@@ -117,13 +120,44 @@ def data_config(kind: str, scale: str = "paper", **overrides):
     return config_from_dict(cls, {**presets[scale], **overrides}, where=f"{kind} data config")
 
 
+#: Annotation names -> the JSON value types they accept (bool is no number here).
+_JSON_TYPES = {"int": (numbers.Integral,), "float": (numbers.Real,), "str": (str,), "bool": (bool,), "None": (type(None),),
+               "tuple": (list, tuple), "list": (list, tuple), "dict": (dict,)}
+
+
+def _type_problem(annotation, value) -> str | None:
+    """Why ``value`` does not fit a field annotated ``annotation`` (a string under postponed annotations)."""
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", str(annotation))
+    allowed = []
+    for part in text.split("|"):
+        base = part.strip().split("[")[0]
+        if base not in _JSON_TYPES:
+            return None  # a type this check does not know: leave it to the class
+        allowed.extend(_JSON_TYPES[base])
+    if isinstance(value, (bool, np.bool_)) and bool not in allowed:
+        return f"must be {text}, got {value!r}"
+    if not isinstance(value, tuple(allowed)):
+        return f"must be {text}, got {value!r}"
+    return None
+
+
 def config_from_dict(cls, values: dict, *, where: str):
-    """``cls(**values)`` for a dataclass, with unknown keys an ``InputError``."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - names)
+    """``cls(**values)`` for a dataclass; unknown keys, values of the wrong type and values the class
+    refuses are an ``InputError`` naming ``where`` (the file) and the key."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
     if unknown:
-        raise InputError(where, f"unknown keys {unknown}; valid keys: {sorted(names)}")
-    return cls(**values)
+        raise InputError(where, f"unknown keys {unknown}; valid keys: {sorted(fields)}")
+    for name, value in values.items():
+        problem = _type_problem(fields[name].type, value)
+        if problem is not None:
+            raise InputError(where, f"{name}: {problem}")
+    try:
+        return cls(**values)
+    except InputError as exc:
+        if exc.where == str(where):
+            raise
+        raise InputError(where, str(exc)) from None
 
 
 def config_to_dict(cfg) -> dict:

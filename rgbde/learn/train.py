@@ -106,9 +106,14 @@ class TrainConfig:
     dropout: float | None = None  # None: the network's own (the papers' 0.3); else every dropout layer's p
 
     def __post_init__(self):
-        for name in ("epochs", "batch_size", "lr_step_epochs"):
+        for name in ("epochs", "lr_step_epochs"):
             if int(getattr(self, name)) < 1:
                 raise InputError(name, f"must be >= 1, got {getattr(self, name)}")
+        if self.batch_size < 2:  # batch norm needs two samples per batch in training
+            raise InputError("batch_size", f"must be >= 2 (batch norm), got {self.batch_size}")
+        for name in ("num_workers", "threads", "max_val_samples", "normalisation_samples", "precise_bn_samples"):
+            if getattr(self, name) < 0:
+                raise InputError(name, f"must be >= 0, got {getattr(self, name)}")
         if not self.lr > 0:
             raise InputError("lr", f"must be > 0, got {self.lr}")
         if not 0.0 <= self.mirror_prob <= 1.0:
@@ -175,6 +180,8 @@ def train_config(name_or_path: str | os.PathLike, **overrides) -> TrainConfig:
             data = json.loads(path.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
             raise InputError(path, f"not valid JSON: {exc}") from None
+        except UnicodeDecodeError:
+            raise InputError(path, "is not a text file (expected a JSON training config)") from None
         if not isinstance(data, dict):
             raise InputError(path, "expected a JSON object of config keys")
         base = data.pop("base", "paper")
@@ -499,7 +506,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     start_epoch, best = 0, math.inf
     last = out / "last.pt"
     if last.exists():
-        state = torch.load(last, map_location="cpu", weights_only=False)
+        state = _load_checkpoint(last)
         for key in ("kind", "train_config", "data_config", "world_size"):
             old, new = state["run"][key], run_meta[key]
             if key == "train_config":
@@ -637,6 +644,23 @@ def run_data_config(kind: str, cfg: TrainConfig):
             raise InputError("box_width_m", f"sets the event crop box; the {kind} net crops the object's diameter")
         extra["box_width_m"] = float(cfg.box_width_m)
     return registry.data_config(kind, cfg.data_scale, **extra)
+
+
+def _load_checkpoint(path: Path) -> dict:
+    """A run's ``last.pt``; a damaged one is an ``InputError`` that says how to go on (the run is not touched)."""
+    import pickle
+    import zipfile
+
+    import torch
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except (pickle.UnpicklingError, zipfile.BadZipFile, EOFError, RuntimeError, ValueError, OSError) as exc:
+        raise InputError(path, f"cannot be read as a training checkpoint ({type(exc).__name__}: {exc}); restore it, "
+                               "or move it away to start the run over") from None
+    if not isinstance(state, dict) or not {"run", "model"} <= set(state):
+        raise InputError(path, "is not an rgbde training checkpoint (no run or model state)")
+    return state
 
 
 def _check_data_object(found: dict, object_ref: str, where) -> None:

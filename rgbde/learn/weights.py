@@ -26,6 +26,9 @@ from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
 
 FORMAT = "rgbde-weights-1"
+
+#: Metadata keys every reader relies on (the rest are optional or informative).
+REQUIRED_METADATA = ("kind", "input_size", "input_keys", "data_config")
 #: The shipped weights of the default object (``rgbde/weights/``).
 SHIPPED = {"event": "event.safetensors", "frame": "frame.safetensors"}
 
@@ -120,9 +123,23 @@ def read_metadata(path: str | os.PathLike) -> dict:
         raise InputError(path, f"not a safetensors weights file: {exc}") from None
     if "rgbde" not in meta:
         raise InputError(path, "safetensors file lacks rgbde metadata (not made by rgbde)")
-    doc = json.loads(meta["rgbde"])
+    try:
+        doc = json.loads(meta["rgbde"])
+    except json.JSONDecodeError as exc:
+        raise InputError(path, f"its rgbde metadata is not valid JSON ({exc.msg} at column {exc.colno})") from None
+    if not isinstance(doc, dict):
+        raise InputError(path, f"its rgbde metadata is a JSON {type(doc).__name__}, expected an object")
     if doc.get("format") != FORMAT:
         raise InputError(path, f"unsupported weights format {doc.get('format')!r}")
+    missing = [k for k in REQUIRED_METADATA if k not in doc]
+    if missing:
+        raise InputError(path, f"its rgbde metadata lacks {missing} (damaged, or not written by rgbde)")
+    if doc["kind"] not in ("event", "frame"):
+        raise InputError(path, f"its metadata names an unknown kind {doc['kind']!r}")
+    if not isinstance(doc["data_config"], dict) or not isinstance(doc["input_keys"], list):
+        raise InputError(path, "its metadata's data_config must be an object and input_keys a list")
+    if isinstance(doc["input_size"], bool) or not isinstance(doc["input_size"], int) or doc["input_size"] < 1:
+        raise InputError(path, f"its metadata's input_size must be a whole number >= 1, got {doc['input_size']!r}")
     return doc
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.errors import InputError
+from rgbde.io.atomic import atomic_write_path
 
 
 def depth_to_colour(depth_m: np.ndarray, *, near_m: float | None = None, far_m: float | None = None,
@@ -35,13 +36,10 @@ def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim not in (2, 3):
         raise InputError(path, f"expected a uint8 (H, W) or (H, W, 3) image, got {img.dtype} {img.shape}")
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
     if img.ndim == 3:
         img = img[..., ::-1]  # OpenCV writes BGR
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
     if not ok:
         raise InputError(path, "PNG encoding failed")
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(buf.tobytes())
-    os.replace(tmp, path)
+    with atomic_write_path(path) as tmp:
+        tmp.write_bytes(buf.tobytes())

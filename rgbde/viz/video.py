@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.errors import InputError
+from rgbde.io.atomic import commit_file, make_parent_folders, remove_path
+
 COLOURS = [(255, 80, 80), (80, 160, 255), (80, 220, 80), (255, 200, 40), (200, 80, 255)]  # RGB
 
 
@@ -25,6 +28,12 @@ def overlay_video(seq, runs: dict, path: str | os.PathLike, *, mesh, renderer=No
 
     from rgbde.render import Renderer
 
+    path = Path(path)
+    if path.suffix.lower() != ".mp4":
+        raise InputError(path, "a video path must end in .mp4")
+    if path.is_dir():
+        raise InputError(path, "is a folder; expected a file path")
+    make_parent_folders(path)
     renderer = renderer or Renderer()
     names = list(runs)
     kept = runs[names[0]].kept
@@ -32,10 +41,10 @@ def overlay_video(seq, runs: dict, path: str | os.PathLike, *, mesh, renderer=No
         scale = min(1.0, 640.0 / seq.rgb_camera.width)
     cam = seq.rgb_camera.scaled(scale)
     rate = fps or runs[names[0]].fps
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(rate), (cam.width, cam.height))
+    if not writer.isOpened():
+        raise InputError(path, "OpenCV could not open an MP4 writer for it")
     try:
         for k, i in enumerate(kept):
             rgb, _ = seq.frame(int(i))
@@ -51,9 +60,12 @@ def overlay_video(seq, runs: dict, path: str | os.PathLike, *, mesh, renderer=No
             cv2.putText(img, f"frame {int(i)}  ground truth", (10, cam.height - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                         (255, 255, 255), 1)
             writer.write(np.ascontiguousarray(img[..., ::-1]))
-    finally:
+    except BaseException:
         writer.release()
-    os.replace(tmp, path)
+        remove_path(tmp)
+        raise
+    writer.release()
+    commit_file(tmp, path)
     return path
 
 
