@@ -40,7 +40,8 @@ def register(sub) -> None:
                    help="image files (a quoted glob; may be given several times)")
     _board_args(q)
     _model_args(q)
-    q.add_argument("--folds", type=int, default=None, help="cross-validation folds (default: leave-one-out up to 15 views, else 10)")
+    q.add_argument("--folds", type=int, default=None,
+                   help="cross-validation folds (default: leave-one-out up to 15 views, else 10)")
     _out_args(q, "intrinsics.json")
     q.set_defaults(func=run_intrinsics)
 
@@ -52,7 +53,8 @@ def register(sub) -> None:
     q.add_argument("--names", nargs=2, default=["left", "right"], metavar=("FIRST", "SECOND"), help="camera names")
     q.add_argument("--pair-by", choices=["number", "index"], default="number",
                    help="match views by the number in the file names (default) or by sorted position")
-    q.add_argument("--fix-intrinsics", action="store_true", help="keep each camera's intrinsics in the joint adjustment")
+    q.add_argument("--fix-intrinsics", action="store_true",
+                   help="keep each camera's intrinsics in the joint adjustment")
     _board_args(q)
     _model_args(q)
     _out_args(q, "stereo.json")
@@ -75,12 +77,16 @@ def register(sub) -> None:
     q.add_argument("--ir", required=True, action="append", metavar="GLOB", help="IR images (8 or 16 bit)")
     q.add_argument("--depth", required=True, action="append", metavar="GLOB",
                    help="depth maps: 16-bit PNG in mm, or .npy in metres")
-    q.add_argument("--camera", required=True, type=Path, help="depth camera intrinsics (our JSON: intrinsics, stereo or rig)")
+    q.add_argument("--camera", required=True, type=Path,
+                   help="depth camera intrinsics (our JSON: intrinsics, stereo or rig)")
     q.add_argument("--camera-name", default=None, help="camera name inside a stereo/rig JSON (e.g. depth)")
     q.add_argument("--pair-by", choices=["number", "index"], default="number", help="match IR and depth files")
-    q.add_argument("--degree", type=arg_types.int_at_least(0), default=2, help="polynomial degree (default 2, as the paper)")
-    q.add_argument("--heldout-every", type=arg_types.int_at_least(0), default=4, help="hold out every N-th view for the test (0: none)")
-    q.add_argument("--window", type=arg_types.int_at_least(0), default=0, help="depth sampling: 0 bilinear, k: median of (2k+1)^2 pixels")
+    q.add_argument("--degree", type=arg_types.int_at_least(0), default=2,
+                   help="polynomial degree (default 2, as the paper)")
+    q.add_argument("--heldout-every", type=arg_types.int_at_least(0), default=4,
+                   help="hold out every N-th view for the test (0: none)")
+    q.add_argument("--window", type=arg_types.int_at_least(0), default=0,
+                   help="depth sampling: 0 bilinear, k: median of (2k+1)^2 pixels")
     _board_args(q)
     _out_args(q, "depth_correction.json", yaml=False)
     q.set_defaults(func=run_depth)

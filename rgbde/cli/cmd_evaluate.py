@@ -42,7 +42,8 @@ def register(sub) -> None:
                    help="paper (default); released: the authors' script (0.3 m, reset after 7 failures); "
                         "continuous: the paper's thresholds with every event since the previous frame, "
                         "stepped through in 33 ms pieces")
-    p.add_argument("--out", type=arg_types.output_folder, default=None, help="folder for results.json, plots and videos")
+    p.add_argument("--out", type=arg_types.output_folder, default=None,
+                   help="folder for results.json, plots and videos")
     _weights_args(p)
     p.add_argument("--no-video", action="store_true", help="skip the overlay videos")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -58,7 +59,8 @@ def register(sub) -> None:
     q.add_argument("--realtime", action="store_true",
                    help="replay the sequence at its recorded rate through the streaming tracker (event packets "
                         "and frames as they arrive); report dropped frames, latency percentiles and peak memory")
-    q.add_argument("--speed", type=arg_types.positive_float, default=1.0, help="replay speed factor for --realtime (default 1)")
+    q.add_argument("--speed", type=arg_types.positive_float, default=1.0,
+                   help="replay speed factor for --realtime (default 1)")
     q.add_argument("--protocol", choices=["paper", "continuous"], default="paper",
                    help="which events each frame is tracked with: paper (default), the 33 ms before it; "
                         "continuous, every event since the previous tracked frame (33 ms pieces)")

@@ -31,10 +31,12 @@ def register(sub) -> None:
         q.add_argument("--seconds", type=arg_types.positive_float, default=1.0, help="duration [s]")
         q.add_argument("--seed", type=arg_types.seed, default=0, help="random seed (same seed, same bytes of data)")
         q.add_argument("--fps", type=arg_types.frame_rate, default=30.0, help="RGB-D and APS frame rate [Hz]")
-        q.add_argument("--max-speed", type=arg_types.positive_float, default=0.3, help="peak object speed of a random trajectory [m/s]")
+        q.add_argument("--max-speed", type=arg_types.positive_float, default=0.3,
+                       help="peak object speed of a random trajectory [m/s]")
         q.add_argument("--max-angular-speed", type=arg_types.positive_float, default=90.0,
                        help="peak angular speed of a random trajectory [deg/s]")
-        q.add_argument("--contrast", type=arg_types.positive_float, default=0.18, help="contrast threshold [log intensity]")
+        q.add_argument("--contrast", type=arg_types.positive_float, default=0.18,
+                       help="contrast threshold [log intensity]")
         q.add_argument("--no-noise", action="store_true", help="leave out the DAVIS white noise")
         q.add_argument("--rgb-scale", type=arg_types.positive_float, default=1.0 if kind == "sequence" else 0.25,
                        help="scale of the 1280x720 colour camera (0.5 = 640x360)")

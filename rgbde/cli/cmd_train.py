@@ -32,7 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=arg_types.count, help="override the config's torch threads per process")
     p.add_argument("--precision", choices=["fp32", "bf16"],
                    help="override the config's training precision (bf16: autocast, fastest on CPUs with AMX)")
-    p.add_argument("--stop-after", type=arg_types.count, metavar="E", help="stop after E epochs of this call (resumable)")
+    p.add_argument("--stop-after", type=arg_types.count, metavar="E",
+                   help="stop after E epochs of this call (resumable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -53,7 +54,8 @@ def register(sub) -> None:
     q.add_argument("kind", choices=["event", "frame"], help="which network")
     q.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
     q.add_argument("--data", type=Path, required=True, help="dataset folder from `rgbde dataset` (same input size)")
-    q.add_argument("--samples", type=arg_types.count, default=2048, help="training samples to average over (default 2048)")
+    q.add_argument("--samples", type=arg_types.count, default=2048,
+                   help="training samples to average over (default 2048)")
     q.add_argument("--seed", type=arg_types.seed, default=0, help="which samples (default 0)")
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output weights file")
     q.set_defaults(func=run_precise_bn)
@@ -69,7 +71,8 @@ def register(sub) -> None:
     t.add_argument("--weights", type=Path, required=True, help="weights file (.safetensors)")
     t.add_argument("--mode", choices=["none", "mirror", "flip4", "d4"], required=True,
                    help="test-time mode (passes of the net per input: 1, 2, 4, 8)")
-    t.add_argument("--out", type=arg_types.output_file, required=True, help="output weights file (may be --weights itself)")
+    t.add_argument("--out", type=arg_types.output_file, required=True,
+                   help="output weights file (may be --weights itself)")
     t.set_defaults(func=run_test_time)
 
 

@@ -18,7 +18,8 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, default=500, help="number of fresh samples")
     p.add_argument("--seed", type=arg_types.seed, default=123, help="seed of the fresh samples")
     p.add_argument("--weights", type=Path, help="weights file (default: the shipped rgbde/weights/<kind>.safetensors)")
-    p.add_argument("--plot", type=arg_types.output_file, metavar="PNG", help="also plot predicted vs true delta per axis")
+    p.add_argument("--plot", type=arg_types.output_file, metavar="PNG",
+                   help="also plot predicted vs true delta per axis")
     p.add_argument("--breakdown", action="store_true",
                    help="also the errors per quartile of the true motion and of how each sample was made "
                         "(event samples: distance, contrast threshold, ambient ratio, renders); with --plot also "

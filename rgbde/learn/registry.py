@@ -121,8 +121,8 @@ def data_config(kind: str, scale: str = "paper", **overrides):
 
 
 #: Annotation names -> the JSON value types they accept (bool is no number here).
-_JSON_TYPES = {"int": (numbers.Integral,), "float": (numbers.Real,), "str": (str,), "bool": (bool,), "None": (type(None),),
-               "tuple": (list, tuple), "list": (list, tuple), "dict": (dict,)}
+_JSON_TYPES = {"int": (numbers.Integral,), "float": (numbers.Real,), "str": (str,), "bool": (bool,),
+               "None": (type(None),), "tuple": (list, tuple), "list": (list, tuple), "dict": (dict,)}
 
 
 def _type_problem(annotation, value) -> str | None:
