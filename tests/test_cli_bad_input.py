@@ -172,3 +172,12 @@ def test_empty_and_binary_input_files_name_the_file(tmp_path):
     rig.write_bytes(bytes(range(128, 256)))
     with pytest.raises(InputError, match="rig.yaml: is not a text file"):
         load_rig_config(rig)
+
+
+def test_choices_are_named_by_their_flag(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, err = run_cli(["dataset", "event", "--n", "4", "--config", "huge", "--out", "d"], capsys)
+    assert rc == 2 and "argument --config: invalid choice: 'huge'" in err
+    rc, err = run_cli(["render", "--background", "no-such-photo", "--out", "r.png"], capsys)
+    assert rc == 2 and "rgbde render: error: --background: unknown photo 'no-such-photo'" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -55,7 +55,8 @@ def register(sub) -> None:
     p.add_argument("--n", type=int, required=True, help="total number of samples of the dataset")
     p.add_argument("--seed", type=arg_types.seed, default=0, help="dataset seed")
     p.add_argument("--shard", default="all/1", help="K/M: write shard K of M (0-based); all/M: every shard")
-    p.add_argument("--config", default="paper", help="data scale preset: paper or cpu (input size)")
+    p.add_argument("--config", choices=["paper", "cpu"], default="paper",
+                   help="data scale preset: paper or cpu (input size)")
     p.add_argument("--object", default=None, metavar="REF",
                    help="the object the samples show: an embedded name or a folder with an object.json "
                         "(`rgbde object init MESH --diameter D`); default: the duck")

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.cli import arg_types
+from rgbde.errors import InputError
 
 
 def register(sub) -> None:
@@ -25,7 +26,7 @@ def register(sub) -> None:
                    help="kinect: 1280x720 colour camera; davis: DAVIS346 (346x260)")
     p.add_argument("--background", default="coffee",
                    help="background photo name (see rgbde.assets.background_photos()) or 'none'")
-    p.add_argument("--background-distance", type=float, default=1.2, help="background plane distance [m]")
+    p.add_argument("--background-distance", type=arg_types.positive_float, default=1.2, help="background plane distance [m]")
     p.add_argument("--ambient", type=float, default=0.4, help="ambient share of the light in [0, 1]")
     p.add_argument("--object", default=None, metavar="REF",
                    help="an embedded object name or a folder with an object.json (default: the duck)")
@@ -44,7 +45,11 @@ def run(args: argparse.Namespace) -> int:
     T_cam_obj = pose_from_rotvec_translation(rad_from_deg(np.array(args.rotvec_deg)), np.array(args.translation))
     background = None
     if args.background.lower() != "none":
-        background = Background(background_photo(args.background), args.background_distance)
+        try:
+            photo = background_photo(args.background)
+        except InputError as exc:
+            raise InputError("--background", exc.problem) from None
+        background = Background(photo, args.background_distance)
     obj = load_object(args.object)
     result = Renderer().render(obj.mesh, T_cam_obj, camera, ambient_ratio=args.ambient, background=background)
     out = Path(args.out)
