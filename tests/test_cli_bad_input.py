@@ -168,6 +168,15 @@ def test_empty_and_binary_input_files_name_the_file(tmp_path):
         load_timestamps_us(empty_npy)
     with pytest.raises(InputError, match="traj.npz: not a readable .npz file"):
         load_trajectory(empty_npz)
+    for name, values, words in (("unsorted.npy", [0, 33_333, 20_000], "must increase; entry 2 (20000) follows 33333"),
+                                ("table.npy", np.zeros((3, 3)), "one column of timestamps, got an array of shape (3, 3)"),
+                                ("nan.npy", [0.0, np.nan], "finite numbers")):
+        np.save(tmp_path / name, np.asarray(values))
+        with pytest.raises(InputError) as info:
+            load_timestamps_us(tmp_path / name)
+        assert str(info.value).startswith(str(tmp_path / name)) and words in str(info.value), str(info.value)
+    np.save(tmp_path / "column.npy", np.array([[0], [33_333]]))
+    assert load_timestamps_us(tmp_path / "column.npy").tolist() == [0, 33_333]
     rig = tmp_path / "rig.yaml"
     rig.write_bytes(bytes(range(128, 256)))
     with pytest.raises(InputError, match="rig.yaml: is not a text file"):

@@ -247,13 +247,21 @@ def load_timestamps_us(path: str | os.PathLike) -> np.ndarray:
             raw = np.load(path, allow_pickle=False)
             if isinstance(raw, np.lib.npyio.NpzFile):
                 raw = raw[raw.files[0]]
-            t = np.asarray(raw).ravel()
+            t = np.asarray(raw)
         else:
             t = np.loadtxt(path, ndmin=1)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(path, f"cannot read timestamps ({exc or 'empty file'})") from None
+    if t.ndim > 1 and sum(n > 1 for n in t.shape) > 1:
+        raise InputError(path, f"expected one column of timestamps, got an array of shape {t.shape}")
+    t = t.ravel()
     if t.size == 0:
         raise InputError(path, "holds no timestamp")
+    if not np.issubdtype(t.dtype, np.number) or not np.all(np.isfinite(t)):
+        raise InputError(path, "timestamps must be finite numbers (microseconds)")
+    if np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise InputError(path, f"timestamps must increase; entry {k + 1} ({t[k + 1]:g}) follows {t[k]:g}")
     return np.rint(t).astype(np.int64)
 
 
