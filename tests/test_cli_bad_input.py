@@ -47,6 +47,15 @@ def run_cli(argv, capsys) -> tuple[int, str]:
     (["calibrate", "depth", "--ir", "a", "--depth", "b", "--camera", "c", "--heldout-every", "-1"], "--heldout-every",
      ">= 0"),
     (["precise-bn", "event", "--weights", "w", "--data", "d", "--samples", "0", "--out", "o"], "--samples", ">= 1"),
+    (["validate", "frame", "--samples", "0"], "--samples", "must be >= 1, got '0'"),
+    (["dataset", "frame", "--n", "-4", "--out", "d"], "--n", "must be >= 1"),
+    (["demo", "--sequences", "0"], "--sequences", "must be >= 1"),
+    (["calibrate", "intrinsics", "--images", "*.png", "--board", "6x4", "--square", "-0.03"], "--square", "> 0"),
+    (["calibrate", "intrinsics", "--images", "*.png", "--board", "6x4", "--square", "0.03", "--folds", "1"],
+     "--folds", "must be >= 2"),
+    (["calibrate", "sync", "--timestamps", "t.npy", "--max-offset", "-2"], "--max-offset", "must be >= 0"),
+    (["object", "init", "m.obj", "--diameter", "0"], "--diameter", "must be > 0"),
+    (["render", "--ambient", "1.5", "--out", "r.png"], "--ambient", "must be in [0, 1]"),
 ])
 def test_bad_numbers_are_refused_by_name_before_any_work(argv, where, words, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -186,7 +195,7 @@ def test_empty_and_binary_input_files_name_the_file(tmp_path):
 def test_choices_are_named_by_their_flag(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc, err = run_cli(["dataset", "event", "--n", "4", "--config", "huge", "--out", "d"], capsys)
-    assert rc == 2 and "argument --config: invalid choice: 'huge'" in err
+    assert rc == 2 and "rgbde dataset: error: --config: unknown data scale 'huge'; expected one of ['cpu', 'paper']" in err
     rc, err = run_cli(["render", "--background", "no-such-photo", "--out", "r.png"], capsys)
     assert rc == 2 and "rgbde render: error: --background: unknown photo 'no-such-photo'" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == []

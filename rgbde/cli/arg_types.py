@@ -57,6 +57,14 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+def fraction(text: str) -> float:
+    """A number in [0, 1] (a share of the light)."""
+    value = _number(text, float, "a number")
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text!r}")
+    return value
+
+
 def positive_int_list(text: str) -> list[int]:
     """Comma-separated whole numbers > 0, at least one (frame rates)."""
     parts = [p.strip() for p in text.split(",") if p.strip()]

@@ -40,7 +40,7 @@ def register(sub) -> None:
                    help="image files (a quoted glob; may be given several times)")
     _board_args(q)
     _model_args(q)
-    q.add_argument("--folds", type=int, default=None,
+    q.add_argument("--folds", type=arg_types.int_at_least(2), default=None,
                    help="cross-validation folds (default: leave-one-out up to 15 views, else 10)")
     _out_args(q, "intrinsics.json")
     q.set_defaults(func=run_intrinsics)
@@ -101,7 +101,7 @@ def register(sub) -> None:
     q.add_argument("--events", type=Path, default=None, help="events .npz (x, y, t [us], p) or the paper's N x 4")
     q.add_argument("--window-starts", type=Path, default=None,
                    help="DAVIS trigger times [us] (.npy); default: k / fps from 0 on the DAVIS clock")
-    q.add_argument("--max-offset", type=int, default=None, help="largest offset to try (frames)")
+    q.add_argument("--max-offset", type=arg_types.int_at_least(0), default=None, help="largest offset to try (frames)")
     _out_args(q, "sync.json", yaml=False)
     q.set_defaults(func=run_sync)
 
@@ -131,12 +131,14 @@ def _board_args(q, required: bool = True) -> None:
     q.add_argument("--board", required=required, metavar="COLSxROWS",
                    help="chessboard inner corners (OpenCV patternSize), e.g. 6x4 for 7x5 squares; "
                         "with --marker: ChArUco squares")
-    q.add_argument("--square", required=required, type=float, metavar="METRES", help="square size [m], e.g. 0.03")
-    q.add_argument("--marker", type=float, default=None, metavar="METRES", help="ChArUco marker size [m]")
+    q.add_argument("--square", required=required, type=arg_types.positive_float, metavar="METRES",
+                   help="square size [m], e.g. 0.03")
+    q.add_argument("--marker", type=arg_types.positive_float, default=None, metavar="METRES",
+                   help="ChArUco marker size [m]")
     q.add_argument("--dictionary", default="DICT_4X4_50", help="ChArUco ArUco dictionary (default DICT_4X4_50)")
     q.add_argument("--refine", choices=["saddle", "cornersubpix"], default="saddle",
                    help="corner refinement: saddle-point fit after cornerSubPix (default) or cornerSubPix only")
-    q.add_argument("--max-blur-px", type=float, default=3.0,
+    q.add_argument("--max-blur-px", type=arg_types.nonnegative_float, default=3.0,
                    help="reject views whose edges are blurred more than this Gaussian sigma [px] (default 3; 0: keep all)")
     q.add_argument("--min-views", type=arg_types.count, default=4, help="fewest usable views per camera (default 4)")
 

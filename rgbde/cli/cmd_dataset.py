@@ -52,11 +52,11 @@ def register(sub) -> None:
                     "skipped, so a killed run resumes and shards can run in parallel under any scheduler "
                     "(xargs -P, an array job).")
     p.add_argument("kind", choices=["event", "frame"], help="which network the samples train")
-    p.add_argument("--n", type=int, required=True, help="total number of samples of the dataset")
+    p.add_argument("--n", type=arg_types.count, required=True, help="total number of samples of the dataset")
     p.add_argument("--seed", type=arg_types.seed, default=0, help="dataset seed")
     p.add_argument("--shard", default="all/1", help="K/M: write shard K of M (0-based); all/M: every shard")
-    p.add_argument("--config", choices=["paper", "cpu"], default="paper",
-                   help="data scale preset: paper or cpu (input size)")
+    p.add_argument("--config", default="paper",
+                   help="data scale preset: paper or cpu (input size)")  # not choices: tests add presets
     p.add_argument("--object", default=None, metavar="REF",
                    help="the object the samples show: an embedded name or a folder with an object.json "
                         "(`rgbde object init MESH --diameter D`); default: the duck")
@@ -71,8 +71,9 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from rgbde.learn import registry, shards
 
-    if args.n < 1:
-        raise InputError("--n", f"must be >= 1, got {args.n}")
+    presets = registry.DATA_PRESETS[args.kind]
+    if args.config not in presets:
+        raise InputError("--config", f"unknown data scale {args.config!r}; expected one of {sorted(presets)}")
     which, num = parse_shard(args.shard)
     cfg = registry.data_config(args.kind, args.config, **crop_override(args.kind, args.crop_width, args.object))
     paths = shards.write_dataset(args.out, args.kind, cfg, n=args.n, seed=args.seed, shards=which,

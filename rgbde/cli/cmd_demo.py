@@ -22,7 +22,7 @@ def register(sub) -> None:
                        "ground truth, run the frame, cascade and icp trackers with the shipped weights, and "
                        "write the failure table, plots and an overlay video into OUT.")
     p.add_argument("--out", type=arg_types.output_folder, default=Path("demo_out"), help="output folder")
-    p.add_argument("--sequences", type=int, default=2, help="number of simulated sequences")
+    p.add_argument("--sequences", type=arg_types.count, default=2, help="number of simulated sequences")
     p.add_argument("--seconds", type=arg_types.positive_float, default=4.0, help="duration of each sequence [s]")
     p.add_argument("--seed", type=arg_types.seed, default=1, help="seed of the first sequence (the others follow)")
     p.add_argument("--trackers", default="frame,cascade,icp", help="comma-separated trackers")

@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from rgbde.cli import arg_types
+
 
 def register(sub) -> None:
     p = sub.add_parser("object", help="set up your own tracked object (object.json beside its mesh) or describe one",
@@ -20,7 +22,7 @@ def register(sub) -> None:
                                    "object); write the description beside the mesh (atomically). The mesh's "
                                    "material and texture files stay where they are.")
     q.add_argument("mesh", type=Path, help="the mesh file (OBJ with its .mtl and texture, PLY, GLB, ...)")
-    q.add_argument("--diameter", type=float, required=True, metavar="M",
+    q.add_argument("--diameter", type=arg_types.positive_float, required=True, metavar="M",
                    help="the object's largest extent, vertex to vertex [m] (the networks' crop width)")
     q.add_argument("--name", default=None, help="the object's name (default: the mesh file's stem)")
     q.add_argument("--source", default=None, help="where the mesh came from (recorded for people)")

@@ -27,7 +27,7 @@ def register(sub) -> None:
     p.add_argument("--background", default="coffee",
                    help="background photo name (see rgbde.assets.background_photos()) or 'none'")
     p.add_argument("--background-distance", type=arg_types.positive_float, default=1.2, help="background plane distance [m]")
-    p.add_argument("--ambient", type=float, default=0.4, help="ambient share of the light in [0, 1]")
+    p.add_argument("--ambient", type=arg_types.fraction, default=0.4, help="ambient share of the light in [0, 1]")
     p.add_argument("--object", default=None, metavar="REF",
                    help="an embedded object name or a folder with an object.json (default: the duck)")
     p.add_argument("--out", type=arg_types.output_file, default=Path("render.png"), help="output PNG path")

@@ -15,7 +15,7 @@ def register(sub) -> None:
                                    "the weights) and print the mean translation error [mm] and rotation error "
                                    "[deg] of the predicted pose deltas, and those of predicting no motion.")
     p.add_argument("kind", choices=["event", "frame"], help="which network")
-    p.add_argument("--samples", type=int, default=500, help="number of fresh samples")
+    p.add_argument("--samples", type=arg_types.count, default=500, help="number of fresh samples")
     p.add_argument("--seed", type=arg_types.seed, default=123, help="seed of the fresh samples")
     p.add_argument("--weights", type=Path, help="weights file (default: the shipped rgbde/weights/<kind>.safetensors)")
     p.add_argument("--plot", type=arg_types.output_file, metavar="PNG",
@@ -33,11 +33,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rgbde.errors import InputError
     from rgbde.learn.validate import breakdown_plot_path, validate
 
-    if args.samples < 1:
-        raise InputError("--samples", f"must be >= 1, got {args.samples}")
     r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
                  progress=not (args.no_progress or args.json), plot=args.plot,
                  breakdown=args.breakdown, object_ref=args.object)
