@@ -328,6 +328,7 @@ def test_shipped_training_configs_load():
         assert cfg.data_scale == "cpu" and cfg.threads == 1
 
 
+@pytest.mark.filterwarnings("ignore:precision bf16 on a CPU without native bfloat16")  # tested on its own below
 def test_bf16_training_learns_resumes_exactly_and_validates_in_float32(data, tmp_path):
     """Mixed precision: the same schedule, exact resume, a differing (bf16) path, float32 weights."""
     cfg = tiny_config(precision="bf16", epochs=3, lr_step_epochs=3)
