@@ -3,6 +3,17 @@
 from __future__ import annotations
 
 import os
+import zipfile
+
+
+#: What ``np.load`` raises for a damaged, truncated or empty .npy / .npz file. ``InputError`` is a
+#: ``ValueError`` too: re-raise it before catching these.
+NUMPY_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile)
+
+
+def exception_text(exc: BaseException) -> str:
+    """``str(exc)``, or the exception's class name where its message is empty."""
+    return str(exc) or type(exc).__name__
 
 
 class RgbdeError(Exception):

@@ -536,3 +536,21 @@ def test_damaged_hdf5_chunks_and_headers_name_the_file(tmp_path):
     _corrupt(header_hit, header, 64)
     with raises_naming(header_hit, "is damaged"):
         load_sequence(header_hit)
+
+
+def test_a_trajectory_without_its_arrays_is_named_once(tmp_path):
+    """The missing-keys error is not re-wrapped as an unreadable file (InputError is a ValueError)."""
+    from rgbde.synth.trajectory import load_trajectory
+
+    path = tmp_path / "traj.npz"
+    np.savez(path, times=np.array([0, 1]))
+    with pytest.raises(InputError) as info:
+        load_trajectory(path)
+    assert str(info.value) == f"{path}: needs arrays 't_us' and 'T_rgb_obj', found ['times']"
+
+
+def test_numpy_read_errors_give_a_message_even_when_numpy_gives_none():
+    from rgbde.errors import exception_text
+
+    assert exception_text(EOFError()) == "EOFError"
+    assert exception_text(EOFError("No data left in file")) == "No data left in file"

@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from rgbde.errors import InputError
+from rgbde.errors import NUMPY_READ_ERRORS, InputError, exception_text
 from rgbde.geometry import CameraModel, m_from_mm
 from rgbde.io.atomic import atomic_write_path
 
@@ -190,8 +189,8 @@ def read_depth_map(path: str | os.PathLike) -> np.ndarray:
     if path.suffix.lower() == ".npy":
         try:
             d = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-            raise InputError(path, f"cannot be read as a .npy array ({exc or 'empty file'})") from None
+        except NUMPY_READ_ERRORS as exc:
+            raise InputError(path, f"cannot be read as a .npy array ({exception_text(exc)})") from None
     else:
         d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if d is None:
@@ -216,8 +215,8 @@ def load_events_file(path: str | os.PathLike) -> np.ndarray:
         raise InputError(path, "no such file")
     try:
         raw = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"cannot be read as .npy/.npz ({exc or 'empty file'})") from None
+    except NUMPY_READ_ERRORS as exc:
+        raise InputError(path, f"cannot be read as .npy/.npz ({exception_text(exc)})") from None
     if isinstance(raw, np.lib.npyio.NpzFile):
         keys = set(raw.files)
         if {"x", "y", "t", "p"} <= keys:
@@ -250,8 +249,8 @@ def load_timestamps_us(path: str | os.PathLike) -> np.ndarray:
             t = np.asarray(raw)
         else:
             t = np.loadtxt(path, ndmin=1)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"cannot read timestamps ({exc or 'empty file'})") from None
+    except NUMPY_READ_ERRORS as exc:
+        raise InputError(path, f"cannot read timestamps ({exception_text(exc)})") from None
     if t.ndim > 1 and sum(n > 1 for n in t.shape) > 1:
         raise InputError(path, f"expected one column of timestamps, got an array of shape {t.shape}")
     t = t.ravel()

@@ -396,19 +396,17 @@ def run_sync(args: argparse.Namespace) -> int:
 
 def _load_frames(spec: str) -> np.ndarray:
     from rgbde.calib.targets import expand_images, read_image, to_gray8
-    from rgbde.errors import InputError
+    from rgbde.errors import NUMPY_READ_ERRORS, InputError, exception_text
 
     p = Path(spec)
     if p.suffix.lower() in (".npy", ".npz") and p.is_file():
-        import zipfile
-
         try:
             raw = np.load(p, allow_pickle=False)
             if isinstance(raw, np.lib.npyio.NpzFile):
                 raw = raw[raw.files[0]]
             a = np.asarray(raw)
-        except (ValueError, OSError, EOFError, IndexError, zipfile.BadZipFile) as exc:
-            raise InputError(p, f"cannot be read as frames ({exc or 'empty file'})") from None
+        except (*NUMPY_READ_ERRORS, IndexError) as exc:  # IndexError: an .npz with no array
+            raise InputError(p, f"cannot be read as frames ({exception_text(exc)})") from None
         if a.ndim == 4 and a.shape[-1] == 4:  # the paper's BGR + depth
             a = a[..., :3]
         return a

@@ -24,12 +24,11 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from rgbde.errors import InputError
+from rgbde.errors import NUMPY_READ_ERRORS, InputError, exception_text
 from rgbde.events import make_events
 from rgbde.geometry import (
     CameraModel,
@@ -98,8 +97,8 @@ def load_npz_single(path: str | os.PathLike) -> np.ndarray:
             return data[keys[0]]
     except InputError:
         raise
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(path, f"cannot be read as .npz: {exc}") from None
+    except NUMPY_READ_ERRORS as exc:
+        raise InputError(path, f"cannot be read as .npz: {exception_text(exc)}") from None
 
 
 def load_npy(path: str | os.PathLike) -> np.ndarray:
@@ -107,8 +106,8 @@ def load_npy(path: str | os.PathLike) -> np.ndarray:
     path = _require(Path(path))
     try:
         return np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(path, f"cannot be read as .npy: {exc}") from None
+    except NUMPY_READ_ERRORS as exc:
+        raise InputError(path, f"cannot be read as .npy: {exception_text(exc)}") from None
 
 
 def load_json(path: str | os.PathLike) -> dict:

@@ -55,11 +55,12 @@ NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
 
 
 def cpu_has_native_bf16(cpuinfo: str | None = None) -> bool | None:
-    """Whether this x86 CPU computes in bfloat16 natively; None where it cannot be told (no /proc/cpuinfo, not x86).
+    """Whether this x86 CPU computes in bfloat16 natively; None where it cannot tell (no /proc/cpuinfo, not x86).
 
     Without it bf16 autocast emulates: ``rgbde bench train`` on an AMD EPYC with
     AVX2 only gave 57 -> 10 (event) and 34 -> 5.2 (RGB-D) samples/s from float32
-    to bf16; an Intel CPU with AMX 1.8x faster instead (docs/training.md). ``cpuinfo``: the text of /proc/cpuinfo (read if None).
+    to bf16; an Intel CPU with AMX 1.8x faster instead (docs/training.md).
+    ``cpuinfo``: the text of /proc/cpuinfo (read if None).
     """
     if cpuinfo is None:
         try:

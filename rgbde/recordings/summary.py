@@ -35,12 +35,12 @@ def inspect_recording(path: str | os.PathLike) -> dict | None:
     if suffix == ".txt":
         return _summarise_stream(path, "rpg-text")
     if suffix == ".npz" and path.name != "frames.npz":
-        import zipfile
+        from rgbde.errors import NUMPY_READ_ERRORS
 
         try:
             with np.load(path, allow_pickle=False) as data:
                 shapes = [data[k].shape for k in data.files]
-        except (OSError, ValueError, zipfile.BadZipFile):
+        except NUMPY_READ_ERRORS:
             return None
         if len(shapes) == 1 and len(shapes[0]) == 2 and 4 in shapes[0]:
             return _summarise_stream(path, "paper-npz")

@@ -114,9 +114,7 @@ def load_trajectory(path) -> InterpolatedTrajectory:
     Raises ``InputError`` naming the file for missing keys, wrong shapes,
     non-increasing times or invalid poses.
     """
-    import zipfile
-
-    from rgbde.errors import InputError
+    from rgbde.errors import NUMPY_READ_ERRORS, InputError, exception_text
     from rgbde.geometry import validate_pose
 
     try:
@@ -125,10 +123,12 @@ def load_trajectory(path) -> InterpolatedTrajectory:
                 raise InputError(path, f"needs arrays 't_us' and 'T_rgb_obj', found {sorted(data.files)}")
             t_us = np.asarray(data["t_us"])
             T = np.asarray(data["T_rgb_obj"], dtype=np.float64)
+    except InputError:
+        raise
     except FileNotFoundError:
         raise InputError(path, "trajectory file not found") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"not a readable .npz file ({exc or 'empty file'})") from None
+    except NUMPY_READ_ERRORS as exc:
+        raise InputError(path, f"not a readable .npz file ({exception_text(exc)})") from None
     if t_us.ndim != 1 or t_us.size < 2:
         raise InputError(path, f"'t_us' must be (K,) with K >= 2, got shape {t_us.shape}")
     if T.shape != (t_us.size, 4, 4):
