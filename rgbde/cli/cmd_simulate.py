@@ -58,6 +58,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan, check_fits
     from rgbde.synth.sequence import SequenceConfig, simulate_sequence
     from rgbde.synth.trajectory import load_trajectory
 
@@ -68,35 +69,54 @@ def run(args: argparse.Namespace) -> int:
         kinect_depth=not args.ideal_depth, depth_calibrated=not args.uncalibrated_depth,
         background_sway_px_s=args.background_sway,
     )
-    trajectory = None if args.trajectory == "random" else load_trajectory(args.trajectory)
     out = Path(args.out)
-    if out.suffix.lower() in (".h5", ".hdf5"):
-        path = simulate_sequence(out, config, trajectory=trajectory, overwrite=args.overwrite,
-                                 progress=not args.no_progress, object_ref=args.object)
-    else:
-        path = _simulate_paper_layout(out, config, trajectory, args.overwrite, progress=not args.no_progress,
-                                      object_ref=args.object)
-    print(f"wrote {path}")
+    h5 = out.suffix.lower() in (".h5", ".hdf5")
+    check_fits(out, **sequence_size_estimate(config, in_memory_frames=not h5), flag="--seconds",
+               what=f"a {config.seconds:g} s sequence at {config.fps:g} fps")
+    inputs = {"--trajectory": None if args.trajectory == "random" else args.trajectory, "--object": args.object}
+    with OutputPlan(inputs=inputs, overwrite=args.overwrite) as plan:
+        tmp = plan.file(out) if h5 else plan.folder(out)
+        trajectory = None if args.trajectory == "random" else load_trajectory(args.trajectory)
+        if h5:
+            simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True, progress=not args.no_progress,
+                              object_ref=args.object)
+        else:
+            _simulate_paper_layout(tmp, config, trajectory, progress=not args.no_progress, object_ref=args.object)
+    print(f"wrote {out}")
     return 0
 
 
-def _simulate_paper_layout(out: Path, config, trajectory, overwrite: bool, *, progress: bool = True,
+def sequence_size_estimate(config, *, in_memory_frames: bool) -> dict:
+    """Lower bounds of what simulating ``config`` takes: ``{"disk_bytes", "memory_bytes"}``.
+
+    Disk: the frames (RGB, float32 depth, APS) at a twentieth of their raw size
+    (rendered frames compress about threefold; the bound only refuses the
+    impossible). Memory: the per-frame times and poses, and every frame when the
+    paper's layout is written (it holds them all).
+    """
+    from rgbde.rig import default_event_camera, default_rgb_camera
+
+    rgb, ev = default_rgb_camera().scaled(config.rgb_scale), default_event_camera()
+    frames = int(config.seconds * config.fps) + 1
+    raw = rgb.width * rgb.height * (3 + 4) + ev.width * ev.height
+    return {"disk_bytes": frames * raw // 20,
+            "memory_bytes": frames * (8 + 8 + 128) + (frames * raw if in_memory_frames else 0)}
+
+
+def _simulate_paper_layout(out: Path, config, trajectory, *, progress: bool = True,
                            object_ref: str | None = None) -> Path:
-    """Simulate into a temporary .h5 beside OUT, then write the paper's folder layout."""
+    """Simulate into a temporary .h5 beside OUT, then write the paper's folder layout into OUT."""
     import os
 
-    from rgbde.errors import InputError
     from rgbde.io import load_sequence, save_sequence
     from rgbde.synth.sequence import simulate_sequence
 
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise InputError(out, "exists and is not empty; pass --overwrite to replace it")
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}.h5")
     try:
         simulate_sequence(tmp, config, trajectory=trajectory, overwrite=True, progress=progress,
                           object_ref=object_ref)
         with load_sequence(tmp) as seq:
-            save_sequence(seq, out, layout="paper", overwrite=overwrite)
+            save_sequence(seq, out, layout="paper", overwrite=True)
     finally:
         tmp.unlink(missing_ok=True)
     return out

@@ -71,6 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     except RgbdeError as exc:
         print(f"rgbde {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # permission, no space, a file where a folder must be: one line naming the path
+        from rgbde.io.outputs import os_error
+
+        print(f"rgbde {args.command}: error: {os_error(None, exc, 'cannot be read or written')}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

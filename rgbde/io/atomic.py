@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -25,6 +27,67 @@ def temp_sibling(path: str | os.PathLike, tag: str = "tmp") -> Path:
     """The temporary name ``.<name>.<tag>-<pid>`` next to ``path``."""
     path = Path(path)
     return path.with_name(f".{path.name}.{tag}-{os.getpid()}")
+
+
+def pid_is_running(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (one of another user's counts)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+def _temporary_re(names) -> re.Pattern:
+    """``.<name>.tmp-<pid>...`` / ``.<name>.old-<pid>...`` (also a writer's temporary of such a temporary)."""
+    alternatives = "|".join(re.escape(n) for n in names)
+    return re.compile(rf"^\.+(?:{alternatives})\.(tmp|old)-(\d+)(?:\D.*)?$")
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries that killed processes (dead pids) left beside ``path``; returns them.
+
+    A kept-aside earlier version (``.old-``) is moved back when ``path`` itself is
+    missing (a run killed in the middle of its commit), else removed.
+    """
+    path = Path(path)
+    names = {path.name, path.stem} if path.stem else {path.name}
+    return _sweep(path.parent, _temporary_re(sorted(names)), final=path)
+
+
+def remove_stale_temporaries_in(folder: str | os.PathLike) -> list[Path]:
+    """Remove every stale temporary (dead pid) directly inside ``folder`` (a resumable run's or dataset's)."""
+    return _sweep(Path(folder), re.compile(r"^\.+.+?\.(tmp|old)-(\d+)(?:\D.*)?$"), final=None)
+
+
+def _sweep(folder: Path, pattern: re.Pattern, final: Path | None) -> list[Path]:
+    removed = []
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.match(entry.name)
+        if m is None:
+            continue
+        pid = int(m.group(2))
+        if pid == os.getpid() or pid_is_running(pid):
+            continue
+        if m.group(1) == "old" and final is not None and not os.path.lexists(final):
+            with contextlib.suppress(OSError):
+                os.rename(entry, final)
+                print(f"rgbde: restored {final} from {entry.name}, left by a killed run (pid {pid})", file=sys.stderr)
+                continue
+        remove_path(entry)
+        removed.append(entry)
+        print(f"rgbde: removed {entry}, a temporary left by a killed run (pid {pid})", file=sys.stderr)
+    return removed
 
 
 def remove_path(path: str | os.PathLike) -> None:
@@ -99,6 +162,7 @@ def atomic_write_path(path: str | os.PathLike) -> Iterator[Path]:
     make_parent_folders(path)
     tmp = temp_sibling(path)
     remove_path(tmp)  # a leftover of an earlier crash of a process with our pid
+    remove_stale_temporaries(path)
     try:
         yield tmp
         commit_file(tmp, path)
@@ -125,9 +189,10 @@ def atomic_dir(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[
         raise InputError(path, "exists and is not a folder")
     if _is_nonempty_dir(path) and not overwrite:
         raise InputError(path, "folder exists and is not empty; pass --overwrite (overwrite=True from Python) to replace it")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_parent_folders(path)
     tmp = temp_sibling(path)
     remove_path(tmp)
+    remove_stale_temporaries(path)
     tmp.mkdir()
     try:
         yield tmp
