@@ -11,7 +11,10 @@ Every learned tracker is timed on the fast path (ONNX Runtime, the default:
 ``cascade_ms``, ``frame_ms``, ``event_ms``) and on the reference path (eager
 PyTorch: ``cascade_torch_ms``, ...), with its failures under the paper's
 protocol at 30 fps on the same frames and the largest pose difference between
-the paths with a reset to ground truth before every frame. ICP is the peer.
+the paths with a reset to ground truth before every frame. ICP is the peer;
+``frame+icp`` and ``cascade+icp`` (the learned step, then a checked ICP
+correction) are timed on the fast path (``frame_icp_ms``, ``cascade_icp_ms``,
+with the share of frames whose correction was kept, ``..._accepted``).
 """
 
 from __future__ import annotations
@@ -105,19 +108,23 @@ def bench_track(repeats: int = 1, *, seconds: float = 1.0, seed: int = 7, backen
     runs = {}
     jobs = [("icp", "onnx")]
     if learned:
-        jobs = [(n, b) for b in backends for n in ("event", "frame", "cascade")] + jobs
+        jobs = ([(n, b) for b in backends for n in ("event", "frame", "cascade")] + jobs
+                + [(n, "onnx") for n in ("frame+icp", "cascade+icp")])
     for name, backend in jobs:
-        key = name if backend == "onnx" or name == "icp" else f"{name}_{backend}"
+        key = name.replace("+", "_") if backend == "onnx" or name == "icp" else f"{name}_{backend}"
         factory = tracker_factory(name, backend=backend)
         times = []
         for _ in range(max(1, repeats)):
-            run = track_sequence(factory(mem), mem)
+            tracker = factory(mem)
+            run = track_sequence(tracker, mem)
             times.append(run.step_ms[2:])  # the first steps warm up caches
         t = np.concatenate(times)
         out[f"{key}_ms"] = float(np.median(t))
         out[f"{key}_p90_ms"] = float(np.percentile(t, 90))
         out[f"{key}_failures_30fps"] = int(run.failures)
-        if name != "icp":
+        if hasattr(tracker, "reasons"):  # an ICP-refined tracker: how often its correction was kept
+            out[f"{key}_accepted"] = tracker.reasons["accepted"] / max(1, sum(tracker.reasons.values()))
+        if name in ("event", "frame", "cascade"):
             runs[(name, backend)] = track_sequence(factory(mem), mem, reset_every_frame=True)
     if learned and len(backends) > 1:
         for name in ("event", "frame", "cascade"):

@@ -21,6 +21,7 @@ def _trackers(text: str) -> list[str]:
 
 
 def register(sub) -> None:
+    from rgbde.track.factory import TRACKERS
     from rgbde.track.protocol import PROTOCOLS
 
     p = sub.add_parser(
@@ -35,7 +36,7 @@ def register(sub) -> None:
     p.add_argument("--data", type=Path, nargs="+", action="extend", required=True,
                    help="sequences (.h5 or paper-layout folders); repeat or list several")
     p.add_argument("--trackers", type=_trackers, default=["frame", "cascade", "icp"],
-                   help="comma-separated: frame, event, cascade, icp")
+                   help="comma-separated: " + ", ".join(TRACKERS))
     p.add_argument("--fps", type=arg_types.positive_int_list, default=[30, 15, 10],
                    help="frame rates, comma-separated (default 30,15,10)")
     p.add_argument("--protocol", choices=PROTOCOLS, default="paper",
@@ -53,7 +54,7 @@ def register(sub) -> None:
                        description="Track the object through a sequence from its first ground-truth pose "
                        "(no resets) and save the poses T_rgb_obj as (N, 4, 4) .npy.")
     q.add_argument("--data", type=Path, required=True, help="sequence (.h5 or paper-layout folder)")
-    q.add_argument("--tracker", default="cascade", help="frame, event, cascade or icp")
+    q.add_argument("--tracker", default="cascade", help=", ".join(TRACKERS))
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output .npy of poses")
     q.add_argument("--video", type=arg_types.mp4_file, default=None, help="also write an overlay MP4")
     q.add_argument("--realtime", action="store_true",

@@ -1,8 +1,9 @@
-"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``.
+"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``, ``frame+icp``, ``cascade+icp``.
 
 The learned trackers load the shipped weights (``rgbde/weights/``) or the ones
 given; each factory returns a fresh tracker for a sequence (its cameras and
-extrinsics come from the sequence).
+extrinsics come from the sequence). ``NAME+icp`` is tracker ``NAME`` followed
+by a checked ICP correction of its pose (``rgbde.track.refine``).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 from rgbde.errors import InputError
 from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
 
-TRACKERS = ("frame", "event", "cascade", "icp")
+TRACKERS = ("frame", "event", "cascade", "icp", "frame+icp", "cascade+icp")
 
 
 def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DEFAULT_BACKEND,
@@ -32,6 +33,16 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
 
     weights = weights or {}
     obj = load_object(object_ref)  # early: a bad ref fails before any sequence is read
+    if name in ("frame+icp", "cascade+icp"):
+        from rgbde.track.refine import ICP_SUFFIX, IcpRefinedTracker
+
+        make_learned = tracker_factory(name.removesuffix(ICP_SUFFIX), weights=weights, backend=backend,
+                                       threads=threads, object_ref=obj.ref)
+
+        def make_refined(seq):
+            return IcpRefinedTracker(make_learned(seq), obj.mesh, obj.diameter_m, seq.rgb_camera)
+
+        return make_refined
     if name == "icp":
         from rgbde.track.icp import IcpTracker
 
