@@ -43,7 +43,8 @@ class NoiseParams:
         mean_neg, std_neg: Gaussian of negative white-noise events per window.
         window_us: the window the counts refer to [us] (the paper: 33 ms).
         width, height: the sensor the counts refer to [px] (the paper: DAVIS346).
-        hot_pixels: number of hot pixels, placed uniformly at random on each call.
+        hot_pixels: number of hot pixels, placed uniformly at random on each call,
+            or once for good with ``hot_pixel_seed`` (a real sensor's hot pixels stay put).
         hot_pixel_rate_hz: event rate of each hot pixel [Hz] (Poisson; one random
             polarity per hot pixel).
         leak_rate_hz: leak events per pixel [Hz] (Poisson, positive polarity, uniform
@@ -61,6 +62,7 @@ class NoiseParams:
     hot_pixels: int = 0
     hot_pixel_rate_hz: float = 0.0
     leak_rate_hz: float = 0.0
+    hot_pixel_seed: int | None = None
 
     def __post_init__(self):
         for name in ("mean_pos", "std_pos", "mean_neg", "std_neg", "hot_pixel_rate_hz", "leak_rate_hz"):
@@ -130,8 +132,9 @@ def _hot_pixel_events(t0, t1, width, height, rng, params) -> np.ndarray:
     n_hot = int(params.hot_pixels)
     if n_hot == 0 or params.hot_pixel_rate_hz == 0:
         return np.zeros(0, dtype=EVENT_DTYPE)
-    flat = rng.choice(width * height, size=min(n_hot, width * height), replace=False)
-    polarity = rng.choice(np.array([1, -1], dtype=np.int8), size=flat.size)
+    where = rng if params.hot_pixel_seed is None else np.random.default_rng(int(params.hot_pixel_seed))
+    flat = where.choice(width * height, size=min(n_hot, width * height), replace=False)
+    polarity = where.choice(np.array([1, -1], dtype=np.int8), size=flat.size)
     counts = rng.poisson(params.hot_pixel_rate_hz * (t1 - t0) * 1e-6, size=flat.size)
     which = np.repeat(np.arange(flat.size), counts)
     ev = np.empty(which.size, dtype=EVENT_DTYPE)

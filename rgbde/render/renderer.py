@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import weakref
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,7 @@ uniform vec3 u_albedo;
 uniform sampler2D u_texture;
 uniform vec3 u_light_cam;     // unit vector, OpenCV camera axes
 uniform float u_ambient_ratio;
+uniform float u_mask_alpha;   // 1 for the tracked object, 0 for occluders and scenery
 in vec3 v_normal_cam;
 in vec2 v_uv;
 in vec3 v_color;
@@ -107,7 +109,7 @@ void main() {
     vec3 n = len > 0.0 ? v_normal_cam / len : vec3(0.0, 0.0, -1.0);
     if (!gl_FrontFacing) n = -n;  // two-sided lighting
     float lambert = max(dot(n, u_light_cam), 0.0);
-    out_color = vec4(albedo * (u_ambient_ratio + (1.0 - u_ambient_ratio) * lambert), 1.0);
+    out_color = vec4(albedo * (u_ambient_ratio + (1.0 - u_ambient_ratio) * lambert), u_mask_alpha);
     out_depth = v_z_cam;
 }
 """
@@ -362,6 +364,7 @@ class Renderer:
         light_dir=HEADLIGHT,
         ambient_ratio: float = 0.5,
         background: Background | None = None,
+        extras: Sequence[tuple[Mesh | GpuMesh, np.ndarray]] = (),
     ) -> RenderResult:
         """Render ``mesh`` at pose ``T_cam_obj`` through the pinhole part of ``camera``.
 
@@ -374,6 +377,11 @@ class Renderer:
                 the light (normalised here); the default is a headlight.
             ambient_ratio: in [0, 1]; 1 shows the bare albedo, 0 pure Lambert.
             background: optional photo plane behind the object.
+            extras: other meshes of the scene, each ``(mesh, T_cam_mesh)`` (a hand
+                holding the object, a person walking behind it). They are lit and
+                depth-tested like the object and appear in rgb and depth, but never
+                in the mask, so the mask is the object's *visible* part. Their
+                poses may be non-rigid (a unit cylinder scaled into a forearm).
 
         Returns:
             ``RenderResult`` with rgb (H, W, 3) uint8, depth (H, W) float32 [m]
@@ -381,6 +389,8 @@ class Renderer:
         """
         gpu = mesh if isinstance(mesh, GpuMesh) else self.upload(mesh)
         T = _check_pose(T_cam_obj)
+        scene = [(gpu, T, 1.0)] + [(m if isinstance(m, GpuMesh) else self.upload(m), _check_pose(Tm), 0.0)
+                                   for m, Tm in extras]
         light = _unit_light(light_dir)
         if not 0.0 <= ambient_ratio <= 1.0:
             raise InputError("ambient_ratio", f"must lie in [0, 1], got {ambient_ratio}")
@@ -392,23 +402,31 @@ class Renderer:
         self.ctx.enable_only(self.ctx.DEPTH_TEST)  # no culling, no blending
         if background is not None:
             self._draw_background(background, P)
+        prog = self._mesh_program
+        prog["u_light_cam"].value = tuple(light)
+        prog["u_ambient_ratio"].value = float(ambient_ratio)
+        prog["u_albedo"].value = (DEFAULT_ALBEDO,) * 3
+        for item, T_item, alpha in scene:
+            self._draw_mesh(item, T_item, P, alpha)
+        return _read_back(fbo, camera.width, camera.height)
+
+    def _draw_mesh(self, gpu: GpuMesh, T: np.ndarray, P: np.ndarray, mask_alpha: float) -> None:
+        """Draw one uploaded mesh at ``T`` (camera from mesh) into the bound framebuffer."""
         if self._culls(gpu, T):
             # OpenGL's default front face is counter-clockwise in window axes: the outside here.
             self.ctx.enable_only(self.ctx.DEPTH_TEST | self.ctx.CULL_FACE)
-
+        else:
+            self.ctx.enable_only(self.ctx.DEPTH_TEST)
         prog = self._mesh_program
         prog["u_clip_obj"].write(_gl_matrix(P @ flip_cv_gl(T)))
         prog["u_cam_obj"].write(_gl_matrix(T))
         # Inverse transpose keeps normals right even if the pose is not rigid.
         prog["u_normal_cam_obj"].write(_gl_matrix(np.linalg.inv(T[:3, :3]).T))
-        prog["u_light_cam"].value = tuple(light)
-        prog["u_ambient_ratio"].value = float(ambient_ratio)
         prog["u_albedo_source"].value = gpu.albedo_source
-        prog["u_albedo"].value = (DEFAULT_ALBEDO,) * 3
+        prog["u_mask_alpha"].value = float(mask_alpha)
         if gpu.texture is not None:
             gpu.texture.use(location=0)
         gpu.vao.render()
-        return _read_back(fbo, camera.width, camera.height)
 
     def _culls(self, gpu: GpuMesh, T: np.ndarray) -> bool:
         """Whether to skip back faces: a closed mesh wholly beyond the near plane, not mirrored."""

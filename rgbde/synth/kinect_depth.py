@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rgbde.synth.depth_artifacts import depth_edges
+
 
 @dataclass(frozen=True)
 class KinectDepthModel:
@@ -53,13 +55,7 @@ class KinectDepthModel:
         z = np.asarray(depth, dtype=np.float64)
         valid = z > 0
         out = z + self.bias(z) + rng.standard_normal(z.shape) * self.sigma(z)
-        jump = np.zeros(z.shape, bool)
-        dz_x = np.abs(np.diff(z, axis=1)) > self.edge_jump_m
-        dz_y = np.abs(np.diff(z, axis=0)) > self.edge_jump_m
-        jump[:, 1:] |= dz_x
-        jump[:, :-1] |= dz_x
-        jump[1:, :] |= dz_y
-        jump[:-1, :] |= dz_y
+        jump = depth_edges(z, self.edge_jump_m)
         drop = (jump & (rng.random(z.shape) < self.edge_drop_prob)) | (rng.random(z.shape) < self.dropout_prob)
         out = np.rint(out / self.quantum_m) * self.quantum_m
         out[~valid | drop] = 0.0

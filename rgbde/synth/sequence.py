@@ -32,6 +32,7 @@ from rgbde.geometry import compose
 from rgbde.geometry.conventions import US_PER_S, s_from_us
 from rgbde.rig import Rig, default_rig
 from rgbde.synth.kinect_depth import KinectDepthModel, calibrated_correction
+from rgbde.synth.realism import CLEAN, RealismConfig
 from rgbde.synth.trajectory import motion_trajectory, random_trajectory
 
 
@@ -60,6 +61,7 @@ class SequenceConfig:
     depth_calibrated: bool = True
     background_sway_px_s: float = 0.0  # peak speed of a swaying background [event-camera px/s]; 0 = static
     background_sway_period_s: float = 2.0  # period of the sway (horizontal, sinusoidal) [s]
+    realism: RealismConfig = CLEAN  # effects of real hand-held recordings (rgbde.synth.realism)
 
 
 def background_offset_px(config: SequenceConfig, t_us) -> np.ndarray:
@@ -148,11 +150,20 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
     ``i - 1`` and ``i`` are simulated with adaptive sampling, so the event
     stream is continuous; APS frames (grey, uint8) are the event camera's view
     at each frame time. Ground truth ``T_rgb_obj`` comes from the trajectory.
+
+    ``config.realism`` adds the effects of real hand-held recordings
+    (``rgbde.synth.realism``; ``CLEAN`` adds none and gives today's bytes):
+    the metadata then holds the realism config, the hand's grasp and per-frame
+    occluded fraction, the lighting, the passer-by, and, with a rig error,
+    the true rig and event clock offset (the written cameras, extrinsic and
+    event timestamps are the erroneous ones a user's files would hold).
     """
+    from rgbde.events.bandwidth import PhotoreceptorLowPass
     from rgbde.events.noise import NoiseParams, add_white_noise
     from rgbde.events.simulator import EventSimulator
     from rgbde.io import H5SequenceWriter
     from rgbde.render import Background, Renderer
+    from rgbde.synth.real_scene import RealScene, interpolated_luminance
 
     rig = default_rig() if rig is None else rig
     rng = np.random.default_rng(config.seed)
@@ -174,6 +185,13 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
     ev_cam = rig.event_camera
     obj = load_object(object_ref)
     renderer = Renderer()
+    realism = config.realism
+    real = bool(realism.effects)
+    scene = None
+    if real:
+        scene = RealScene(realism, config.seed, rig=rig, rgb_camera=rgb_camera, trajectory=trajectory, obj=obj,
+                          renderer=renderer, photos=[background_photo(n) for n in background_photos()],
+                          seconds=config.seconds)
 
     def background_at(t_us: int):
         if config.background_sway_px_s <= 0:
@@ -181,6 +199,9 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         return _background_at(photo, config, int(t_us), ev_cam.width, config.background_distance_m)
 
     def render_event_view(t_us: int):
+        if scene is not None:
+            return scene.render_event_camera(ev_cam, t_us, ambient_ratio=config.ambient_ratio,
+                                             background=background_at(t_us))
         T_event_obj = compose(rig.T_event_rgb, trajectory.pose(t_us / US_PER_S))
         return renderer.render(obj.mesh, T_event_obj, ev_cam, ambient_ratio=config.ambient_ratio,
                                background=background_at(t_us))
@@ -202,13 +223,26 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
 
     n_frames = int(np.floor(config.seconds * config.fps)) + 1
     frame_t_us = np.rint(np.arange(n_frames) * (US_PER_S / config.fps)).astype(np.int64)
-    sim = EventSimulator(ev_cam.width, ev_cam.height, c_pos=config.contrast_threshold,
-                         c_neg=config.contrast_threshold, seed=config.seed)
+    sim_options = {}
     noise_params = NoiseParams() if config.noise else None
+    lowpass = None
+    if real and ("davis" in realism.effects or "lighting" in realism.effects):
+        # A running sensor's reference levels sit at random phases, not at the first frame's level:
+        # without this, a flicker smaller than twice the threshold would never fire.
+        sim_options["random_initial_reference"] = True
+    if real and "davis" in realism.effects:
+        sim_options.update(sigma_mismatch=realism.threshold_mismatch, refractory_us=realism.refractory_us)
+        if noise_params is not None and realism.hot_pixels > 0:
+            noise_params = NoiseParams(hot_pixels=realism.hot_pixels, hot_pixel_rate_hz=realism.hot_pixel_rate_hz,
+                                       hot_pixel_seed=scene.davis_seed)
+        if realism.bandwidth_hz > 0:
+            lowpass = PhotoreceptorLowPass(realism.bandwidth_hz)
+    sim = EventSimulator(ev_cam.width, ev_cam.height, c_pos=config.contrast_threshold,
+                         c_neg=config.contrast_threshold, seed=config.seed, **sim_options)
     noise_rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(1)[0])
     meta = {
         "generator": "rgbde.synth.sequence",
-        "config": {k: getattr(config, k) for k in config.__dataclass_fields__},
+        "config": {k: getattr(config, k) for k in config.__dataclass_fields__ if k != "realism"},
         "object": obj.name,
         "object_diameter_m": obj.diameter_m,
         "object_sha256": obj.mesh_sha256,
@@ -217,33 +251,92 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
         "motion": config.motion,
         "depth_correction": None if correction is None else correction.to_dict(),
     }
-    with H5SequenceWriter(path, rgb_camera=rgb_camera, event_camera=ev_cam, T_event_rgb=rig.T_event_rgb,
-                          meta=meta, overwrite=overwrite) as writer:
+    if scene is not None:
+        occluded = [scene.occluded_fraction(rgb_camera, int(t)) for t in frame_t_us] if scene.hand else []
+        meta.update(_realism_meta(scene, occluded))
+    written = Rig(rgb_camera, ev_cam, rig.T_event_rgb) if scene is None else scene.written_rig
+    clock_us = 0 if scene is None else scene.clock_offset_us
+
+    def event_luminances(t_prev: int, t: int):
+        """(time, luminance) of each simulator sample in (t_prev, t]: renders, flicker, low-pass."""
+        times = motion_sample_times(event_poses, ev_cam, probe_points, t_prev, t)
+        times = _with_background_samples(times, config, t_prev, t)
+        if scene is None:
+            for ts in times[1:]:
+                yield int(ts), intensity(ts)
+            return
+        times = scene.event_render_times(times, t_prev, t, ev_cam)
+        samples = scene.event_sample_times(times)
+        lum = {int(ts): intensity(ts) for ts in times}
+        for ts in samples[1:]:
+            ts = int(ts)
+            frame = interpolated_luminance(lum, times, ts)
+            if not scene.lighting.constant:
+                frame = frame * np.float32(scene.lighting.gain(s_from_us(ts)))
+            if lowpass is not None:
+                frame = lowpass(frame, ts)
+            yield ts, frame
+
+    with H5SequenceWriter(path, rgb_camera=written.rgb_camera, event_camera=written.event_camera,
+                          T_event_rgb=written.T_event_rgb, meta=meta, overwrite=overwrite) as writer:
         for i in tqdm(range(n_frames), desc="simulating", unit="frame", disable=not progress):
             t = int(frame_t_us[i])
             T_rgb_obj = trajectory.pose(t / US_PER_S)
-            frame = renderer.render(obj.mesh, T_rgb_obj, rgb_camera, ambient_ratio=config.ambient_ratio,
-                                    background=background_at(t))
-            rgb = frame.rgb
-            if config.exposure_s > 0 and config.blur_subframes > 1:
-                rgb = _blurred_rgb(renderer, obj.mesh, trajectory, rgb_camera, t, config, background_at)
-            depth = frame.depth if depth_model is None else depth_model.apply(frame.depth, depth_rng)
-            if correction is not None:
-                depth = correction.apply(depth)
+            if scene is None:
+                frame = renderer.render(obj.mesh, T_rgb_obj, rgb_camera, ambient_ratio=config.ambient_ratio,
+                                        background=background_at(t))
+                rgb = frame.rgb
+                if config.exposure_s > 0 and config.blur_subframes > 1:
+                    rgb = _blurred_rgb(renderer, obj.mesh, trajectory, rgb_camera, t, config, background_at)
+                depth = frame.depth if depth_model is None else depth_model.apply(frame.depth, depth_rng)
+                if correction is not None:
+                    depth = correction.apply(depth)
+            else:
+                frame = scene.render_rgb_camera(rgb_camera, t, ambient_ratio=config.ambient_ratio,
+                                                background=background_at(t))
+                rgb = scene.rgb_frame(rgb_camera, t, exposure_s=config.exposure_s, subframes=config.blur_subframes,
+                                      ambient_ratio=config.ambient_ratio, background_at=background_at)
+                depth = scene.depth_frame(rgb_camera, t, rgb=rgb, depth_model=depth_model, correction=correction,
+                                          depth_rng=depth_rng, background_at=background_at,
+                                          ambient_ratio=config.ambient_ratio, frame_depth=frame.depth)
             if i == 0:
-                sim.reset(intensity(t), t)
+                first = intensity(t)
+                if scene is not None and not scene.lighting.constant:
+                    first = first * np.float32(scene.lighting.gain(s_from_us(t)))
+                if lowpass is not None:
+                    first = lowpass(first, t)
+                sim.reset(first, t)
             else:
                 t_prev = int(frame_t_us[i - 1])
-                times = motion_sample_times(event_poses, ev_cam, probe_points, t_prev, t)
-                times = _with_background_samples(times, config, t_prev, t)
-                events = np.concatenate([sim.step(intensity(ts), int(ts)) for ts in times[1:]])
+                events = np.concatenate([sim.step(img, ts) for ts, img in event_luminances(t_prev, t)])
                 if noise_params is not None:
                     events, _ = add_white_noise(events, t_prev, t, ev_cam.width, ev_cam.height, noise_rng,
                                                 noise_params)
+                if clock_us:
+                    events = events.copy()
+                    events["t"] += clock_us
                 writer.add_events(events)
             writer.add_frame(rgb, depth, t, T_rgb_obj)
-            writer.add_aps(np.clip(intensity(t) * 255 + 0.5, 0, 255).astype(np.uint8), t)
+            aps = intensity(t)
+            if scene is not None and not scene.lighting.constant:
+                aps = aps * np.float32(scene.lighting.gain(s_from_us(t)))
+            writer.add_aps(np.clip(aps * 255 + 0.5, 0, 255).astype(np.uint8), t + clock_us)
     return Path(path)
+
+
+def _realism_meta(scene, occluded: list[float]) -> dict:
+    """What a realistic sequence's metadata adds: the config, each effect's draws, the truth of the rig."""
+    out = {"realism": scene.realism.to_dict()}
+    if scene.hand is not None:
+        out["hand"] = {"grasp": scene.hand.grasp.to_dict(), "occluded_fraction_first_frame": scene.grasp_occlusion,
+                       "occluded_fraction": occluded}
+    if not scene.lighting.constant:
+        out["lighting"] = {k: getattr(scene.lighting, k) for k in scene.lighting.__dataclass_fields__}
+    if scene.distractor is not None:
+        out["distractor"] = scene.distractor.to_dict()
+    if scene.rig_truth is not None:
+        out["rig_truth"] = scene.rig_truth
+    return out
 
 
 def _blurred_rgb(renderer, mesh, trajectory, camera, t_us: int, config: SequenceConfig, background_at) -> np.ndarray:
