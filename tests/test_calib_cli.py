@@ -212,7 +212,7 @@ def test_main_entry_point_runs_calibrate(tmp_path, monkeypatch, capsys):
                           "--color-mode", "1080p", "--out", str(out)]) == 0
     assert json.loads(out.read_text())["rgb"]["width"] == 1920
     assert cli_main.main(["calibrate", "factory", "--factory", str(tmp_path / "missing.json"),
-                          "--out", str(out)]) == 2
+                          "--out", str(out), "--overwrite"]) == 2
     assert "missing.json: no such file" in capsys.readouterr().err
 
 

@@ -110,3 +110,8 @@ def mp4_file(text: str) -> Path:
     if path.suffix.lower() != ".mp4":
         raise argparse.ArgumentTypeError(f"{text}: a video path must end in .mp4")
     return path
+
+
+def add_overwrite(parser, what: str = "the outputs") -> None:
+    """The one ``--overwrite`` flag every writing command has (rgbde/io/outputs.py)."""
+    parser.add_argument("--overwrite", action="store_true", help=f"replace {what} where present (otherwise an existing output is an error)")

@@ -9,6 +9,7 @@ where there are cameras, and a PNG report beside it. Errors in the input
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,8 @@ def register(sub) -> None:
     q.add_argument("config", type=Path, help="rig config (YAML or JSON)")
     q.add_argument("--out", type=arg_types.output_file, default=Path("rig.json"), help="output JSON (default rig.json)")
     q.add_argument("--report", type=arg_types.output_file, default=None, help="PNG report (default: OUT with .png)")
-    q.add_argument("--yaml", type=Path, default=None, help="OpenCV YAML (default: OUT with .yaml)")
+    q.add_argument("--yaml", type=arg_types.output_file, default=None, help="OpenCV YAML (default: OUT with .yaml)")
+    arg_types.add_overwrite(q)
     q.set_defaults(func=run_rig)
 
     q = cal.add_parser("depth", help="depth correction from IR board views and their depth maps",
@@ -152,7 +154,8 @@ def _out_args(q, default: str, yaml: bool = True) -> None:
     q.add_argument("--out", type=arg_types.output_file, default=Path(default), help=f"output JSON (default {default})")
     q.add_argument("--report", type=arg_types.output_file, default=None, help="PNG report (default: OUT with .png)")
     if yaml:
-        q.add_argument("--yaml", type=Path, default=None, help="OpenCV YAML (default: OUT with .yaml)")
+        q.add_argument("--yaml", type=arg_types.output_file, default=None, help="OpenCV YAML (default: OUT with .yaml)")
+    arg_types.add_overwrite(q)
 
 
 def _target(args):
@@ -175,10 +178,29 @@ def _paths(args):
     return out, report, yaml
 
 
+@contextlib.contextmanager
+def _outputs(args, inputs: dict, *, report: bool = True, yaml: bool = True, extra=()):
+    """Check and lock OUT, its report and YAML (and ``extra`` (flag, path) pairs) before calibrating; yield their
+    temporaries ``[out, report or None, yaml or None, *extra]``; commit all together and say so at the end."""
+    from rgbde.io.outputs import OutputPlan
+
+    out, report_path, yaml_path = _paths(args)
+    finals = [("--out", out), ("--report", report_path if report else None), ("--yaml", yaml_path if yaml else None),
+              *extra]
+    with OutputPlan(inputs=inputs, overwrite=args.overwrite) as plan:
+        yield [None if path is None else plan.file(path, flag) for flag, path in finals]
+    print("wrote " + ", ".join(str(path) for _, path in finals if path is not None))
+
+
 # ------------------------------------------------------------------ commands
 
 
 def run_intrinsics(args: argparse.Namespace) -> int:
+    with _outputs(args, {"--images": args.images}) as (out, report, yaml):
+        return _intrinsics(args, out, report, yaml)
+
+
+def _intrinsics(args, out: Path, report: Path | None, yaml: Path | None) -> int:
     from rgbde.calib.io import save_json, write_opencv_yaml
     from rgbde.calib.pipeline import calibrate_intrinsics_files
     from rgbde.calib.report import intrinsics_report
@@ -186,7 +208,6 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     target = _target(args)
     run = calibrate_intrinsics_files(args.images, target, model=args.model, folds=args.folds,
                                      options=_options(args), min_views=args.min_views)
-    out, report, yaml = _paths(args)
     _print_detections(run.detections, target)
     _print_intrinsics(run.result)
     save_json(out, run.to_dict())
@@ -194,11 +215,15 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     write_opencv_yaml(yaml, {"camera": r.camera}, prefix_names=False,
                       scalars={"rms_px": r.rms_px, "heldout_rms_px": r.heldout_rms_px})
     intrinsics_report(r, run.observations, report)
-    print(f"wrote {out}, {yaml}, {report}")
     return 0
 
 
 def run_stereo(args: argparse.Namespace) -> int:
+    with _outputs(args, {"--left": args.left, "--right": args.right}) as (out, report, yaml):
+        return _stereo(args, out, report, yaml)
+
+
+def _stereo(args, out: Path, report: Path | None, yaml: Path | None) -> int:
     from rgbde.calib.io import save_json, write_opencv_yaml
     from rgbde.calib.pipeline import calibrate_rig_files, stereo_dict
     from rgbde.calib.report import rig_report
@@ -213,7 +238,6 @@ def run_stereo(args: argparse.Namespace) -> int:
                               models={first: args.model, second: args.model}, pair_by=args.pair_by,
                               refine_intrinsics=not args.fix_intrinsics, options=_options(args),
                               min_views=args.min_views)
-    out, report, yaml = _paths(args)
     for name in (first, second):
         print(f"--- {name}")
         _print_detections(run.intrinsics[name].detections, target)
@@ -230,22 +254,33 @@ def run_stereo(args: argparse.Namespace) -> int:
     write_opencv_yaml(yaml, {n: run.rig.cameras[n] for n in (first, second)}, stereo=(T[:3, :3], T[:3, 3]),
                       scalars={"baseline_m": d["baseline_m"]})
     rig_report(run.rig, run.observations, report)
-    print(f"wrote {out}, {yaml}, {report}")
     return 0
 
 
 def run_rig(args: argparse.Namespace) -> int:
+    from rgbde.calib.rig_config import load_rig_config
+
+    cfg = load_rig_config(args.config)
+    inputs = {"config": args.config, "images": [c.images for c in cfg.cameras]}
+    extra = []
+    if cfg.check is not None:
+        inputs.update({"check.rgb_image": cfg.check.rgb_image, "check.events": cfg.check.events})
+        out = Path(args.out)
+        extra = [("--out (its _check.png)", out.with_name(out.stem + "_check.png"))]
+    with _outputs(args, inputs, extra=extra) as (out, report, yaml, *check):
+        _rig(args, cfg, out, report, yaml, check[0] if check else None, extra[0][1] if extra else None)
+    return 0
+
+
+def _rig(args, cfg, out: Path, report: Path, yaml: Path, check_tmp: Path | None, check_path: Path | None) -> None:
     from rgbde.calib.io import save_json, write_opencv_yaml
     from rgbde.calib.pipeline import calibrate_rig_files
     from rgbde.calib.report import rig_report
-    from rgbde.calib.rig_config import load_rig_config
     from rgbde.calib.targets import DetectOptions
 
-    cfg = load_rig_config(args.config)
     run = calibrate_rig_files({c.name: c.images for c in cfg.cameras}, cfg.target, reference=cfg.reference,
                               models={c.name: c.model for c in cfg.cameras}, pair_by=cfg.pair_by,
                               refine_intrinsics=cfg.refine_intrinsics, options=DetectOptions())
-    out, report, yaml = _paths(args)
     for name, r in run.intrinsics.items():
         print(f"--- {name}")
         _print_detections(r.detections, cfg.target)
@@ -266,20 +301,16 @@ def run_rig(args: argparse.Namespace) -> int:
     for a, b in (("event", "rgb"),):
         if a in run.rig.cameras and b in run.rig.cameras:
             extr[f"T_{a}_{b}"] = run.rig.T(a, b)
-    written = [out, yaml, report]
     if cfg.check is not None:
-        check_path = out.with_name(out.stem + "_check.png")
-        d["check_image"] = _check_image(cfg, run, check_path)
-        written.append(check_path)
+        d["check_image"] = _check_image(cfg, run, check_tmp, check_path)
     save_json(out, d)
     write_opencv_yaml(yaml, dict(run.rig.cameras), extrinsics=extr)
     rig_report(run.rig, run.observations, report)
-    print("wrote " + ", ".join(str(p) for p in written))
-    return 0
 
 
-def _check_image(cfg, run, path: Path) -> dict:
-    """The Fig. 3 check: events projected onto the RGB frame through the calibration."""
+def _check_image(cfg, run, path: Path, final: Path) -> dict:
+    """The Fig. 3 check: events projected onto the RGB frame through the calibration, drawn to ``path`` (the
+    temporary of ``final``)."""
     from rgbde.calib.io import load_events_file
     from rgbde.calib.overlay import draw_events, fronto_parallel_plane, plane_from_pose, project_events_on_plane
     from rgbde.calib.pnp import board_pose
@@ -307,11 +338,16 @@ def _check_image(cfg, run, path: Path) -> dict:
 
         rgb = to_gray8(image)
     write_png(path, draw_events(rgb, uv, ev["p"]))
-    print(f"check image: {len(ev)} events projected onto {Path(ch.rgb_image).name} ({how}) -> {path}")
-    return {"path": str(path), "events": int(len(ev)), "plane": how}
+    print(f"check image: {len(ev)} events projected onto {Path(ch.rgb_image).name} ({how}) -> {final}")
+    return {"path": str(final), "events": int(len(ev)), "plane": how}
 
 
 def run_depth(args: argparse.Namespace) -> int:
+    with _outputs(args, {"--ir": args.ir, "--depth": args.depth, "--camera": args.camera}, yaml=False) as (out, report, yaml):
+        return _depth(args, out, report, yaml)
+
+
+def _depth(args, out: Path, report: Path | None, yaml: Path | None) -> int:
     from rgbde.calib.depth_correction import calibrate_depth
     from rgbde.calib.io import load_camera, read_depth_map, save_json
     from rgbde.calib.pipeline import view_key
@@ -345,7 +381,6 @@ def run_depth(args: argparse.Namespace) -> int:
         maps.append(depth)
     _print_detections(detections, target)
     calib = calibrate_depth(maps, camera, obs, degree=args.degree, heldout_every=args.heldout_every, window=args.window)
-    out, report, _ = _paths(args)
     tr, te = calib.train_stats, calib.test_stats
     print(f"depth error polynomial (degree {calib.correction.degree}, fitted on {tr['n']} corners, "
           f"{calib.correction.z_range_m[0]:.2f}-{calib.correction.z_range_m[1]:.2f} m): "
@@ -355,11 +390,15 @@ def run_depth(args: argparse.Namespace) -> int:
         print(f"held-out views: MAE {mm_from_m(te['mae_before_m']):.2f} mm -> {mm_from_m(te['mae_after_m']):.2f} mm ({te['n']} corners)")
     save_json(out, calib.to_dict())
     depth_report(calib, report)
-    print(f"wrote {out}, {report}")
     return 0
 
 
 def run_sync(args: argparse.Namespace) -> int:
+    with _outputs(args, {"--timestamps": args.timestamps, "--frames": args.frames, "--events": args.events, "--window-starts": args.window_starts}, yaml=False) as (out, report, yaml):
+        return _sync(args, out, report, yaml)
+
+
+def _sync(args, out: Path, report: Path | None, yaml: Path | None) -> int:
     from rgbde.calib.io import load_events_file, load_timestamps_us, save_json
     from rgbde.calib.report import sync_report
     from rgbde.calib.sync import frame_difference_energy, synchronise, window_event_counts
@@ -387,10 +426,8 @@ def run_sync(args: argparse.Namespace) -> int:
         if starts is None:
             starts = default_window_starts(args.fps, int(int(t_ev.max()) * args.fps // US_PER_S) + 1)
         counts = window_event_counts(t_ev, starts)
-    out, report, _ = _paths(args)
     save_json(out, res.to_dict())
     sync_report(res, energy, counts, report)
-    print(f"wrote {out}, {report}")
     return 0
 
 
@@ -418,6 +455,11 @@ def _load_frames(spec: str) -> np.ndarray:
 
 
 def run_factory(args: argparse.Namespace) -> int:
+    with _outputs(args, {"--factory": args.factory, "--compare": args.compare, "--ir": args.ir, "--rgb": args.rgb}, report=args.compare is not None) as (out, report, yaml):
+        return _factory(args, out, report, yaml)
+
+
+def _factory(args, out: Path, report: Path | None, yaml: Path | None) -> int:
     from rgbde.calib.extrinsics import transfer_rms_per_view
     from rgbde.calib.io import load_rig, save_json, write_opencv_yaml
     from rgbde.calib.kinect_factory import load_kinect_calibration
@@ -434,8 +476,6 @@ def run_factory(args: argparse.Namespace) -> int:
     print(f"  rgb   {args.color_mode}: {rgb.width}x{rgb.height} fx {rgb.fx:.2f} fy {rgb.fy:.2f} cx {rgb.cx:.2f} cy {rgb.cy:.2f}")
     print(f"  depth {args.depth_mode}: {depth.width}x{depth.height} fx {depth.fx:.2f} fy {depth.fy:.2f} cx {depth.cx:.2f} cy {depth.cy:.2f}")
     print(f"  T_rgb_depth: t = ({', '.join(f'{mm_from_m(x):.2f}' for x in t)}) mm, rotation {d['rotation_deg']:.2f} deg")
-    out, report, yaml = _paths(args)
-    written = [out, yaml]
     if args.compare is not None:
         if not (args.ir and args.rgb and args.board and args.square):
             raise InputError("--compare", "needs --ir, --rgb, --board and --square (held-out board images)")
@@ -463,10 +503,8 @@ def run_factory(args: argparse.Namespace) -> int:
         print(f"depth -> RGB reprojection over {len(per_view['ours'])} held-out views: "
               f"factory {d['comparison']['factory']['mean_rms_px']:.3f} px, ours {d['comparison']['ours']['mean_rms_px']:.3f} px")
         factory_report(per_view, report)
-        written.append(report)
     save_json(out, d)
     write_opencv_yaml(yaml, {"rgb": rgb, "depth": depth}, extrinsics={"T_rgb_depth": cal.T_rgb_depth})
-    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 

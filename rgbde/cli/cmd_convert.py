@@ -33,29 +33,36 @@ def register(sub) -> None:
                    help="event sensor size, for event files that do not store it")
     p.add_argument("--max-frames", type=arg_types.count, help="keep only the first N captures")
     p.add_argument("--no-aps", action="store_true", help="do not copy the APS frames of an AEDAT 4 file")
-    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    arg_types.add_overwrite(p, "OUT")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.errors import InputError
+    from rgbde.io.outputs import OutputPlan
+    from rgbde.io.sequence import H5_SUFFIXES
     from rgbde.recordings.convert import convert_events, convert_recording
 
     quiet = args.json
-    if args.kinect is None:
-        if args.rig is not None or args.poses is not None:
-            raise InputError("--kinect", "--rig and --poses need --kinect (a sequence is built from a recording)")
-        summary = convert_events(args.events, args.out, overwrite=args.overwrite,
-                                 sensor_size=None if args.sensor_size is None else tuple(args.sensor_size))
-        if not quiet:
-            print(f"wrote {summary['out']} ({summary['num_events']} events)")
-    else:
-        if args.rig is None:
-            raise InputError("--rig", "is needed with --kinect: it gives the event camera and T_event_rgb")
-        summary = convert_recording(args.kinect, args.events, args.rig, args.out, poses=args.poses,
-                                    overwrite=args.overwrite, max_frames=args.max_frames, with_aps=not args.no_aps,
-                                    log=None if quiet else print)
+    if args.kinect is None and (args.rig is not None or args.poses is not None):
+        raise InputError("--kinect", "--rig and --poses need --kinect (a sequence is built from a recording)")
+    if args.kinect is not None and args.rig is None:
+        raise InputError("--rig", "is needed with --kinect: it gives the event camera and T_event_rgb")
+    inputs = {"--kinect": args.kinect, "--events": args.events, "--rig": args.rig, "--poses": args.poses}
+    to_folder = args.kinect is not None and args.out.suffix.lower() not in H5_SUFFIXES
+    with OutputPlan(inputs=inputs, overwrite=args.overwrite) as plan:
+        tmp = plan.folder(args.out) if to_folder else plan.file(args.out)
+        if args.kinect is None:
+            summary = convert_events(args.events, tmp, overwrite=True,
+                                     sensor_size=None if args.sensor_size is None else tuple(args.sensor_size))
+        else:
+            summary = convert_recording(args.kinect, args.events, args.rig, tmp, poses=args.poses, overwrite=True,
+                                        max_frames=args.max_frames, with_aps=not args.no_aps,
+                                        log=None if quiet else (lambda line: print(plan.public(line))))
+    summary = json.loads(plan.public(json.dumps(summary)))
     if quiet:
         print(json.dumps(summary, indent=2))
+    elif args.kinect is None:
+        print(f"wrote {summary['out']} ({summary['num_events']} events)")
     return 0

@@ -65,10 +65,14 @@ def register(sub) -> None:
                         "to about 0.2 m), or 'object' for the object's diameter; training takes it from the data")
     p.add_argument("--out", type=arg_types.output_folder, required=True, help="dataset folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the shards of another dataset (another kind, seed, --n, config or object) in OUT "
+                        "instead of refusing them")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
     from rgbde.learn import registry, shards
 
     presets = registry.DATA_PRESETS[args.kind]
@@ -76,8 +80,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--config", f"unknown data scale {args.config!r}; expected one of {sorted(presets)}")
     which, num = parse_shard(args.shard)
     cfg = registry.data_config(args.kind, args.config, **crop_override(args.kind, args.crop_width, args.object))
-    paths = shards.write_dataset(args.out, args.kind, cfg, n=args.n, seed=args.seed, shards=which,
-                                 num_shards=num, progress=not args.no_progress, object_ref=args.object)
+    with OutputPlan(inputs={"--object": args.object}) as plan:
+        for k in range(num) if which is None else which:  # one writer per shard; shards run in parallel
+            plan.direct(args.out / shards.shard_name(args.kind, k, num), "--out")
+        paths = shards.write_dataset(args.out, args.kind, cfg, n=args.n, seed=args.seed, shards=which,
+                                     num_shards=num, progress=not args.no_progress, object_ref=args.object,
+                                     overwrite=args.overwrite)
     for path in paths:
         print(path)
     return 0

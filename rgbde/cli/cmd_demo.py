@@ -30,9 +30,11 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """The demo owns OUT: every run replaces the files it wrote there before (and reuses its sequences)."""
     from rgbde.cli import cmd_render
-    from rgbde.cli.cmd_evaluate import _write_outputs
+    from rgbde.cli.cmd_evaluate import _write_outputs, output_paths
     from rgbde.io import load_sequence
+    from rgbde.io.outputs import OutputPlan
     from rgbde.learn.weights import shipped_path
     from rgbde.synth.sequence import SequenceConfig, simulate_sequence
     from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
@@ -40,49 +42,47 @@ def run(args: argparse.Namespace) -> int:
     from rgbde.viz.panel import frame_panel
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    print("1/4 rendering the default object")
-    # Through the real parser, so the render takes every option's default (a new option cannot be missed).
-    from rgbde.cli.main import build_parser
+    paths = [out / f"paper_motion_seed{args.seed + k}.h5" for k in range(args.sequences)]
+    first = paths[0].stem
+    with OutputPlan(overwrite=True) as plan:
+        plan.in_place(out, "--out")  # one demo at a time per folder
+        files = {key: plan.file(path, "--out") for key, path in output_paths(out, [first]).items()}
+        panel = plan.file(out / "panel.png", "--out")
+        print("1/4 rendering the default object")
+        # Through the real parser, so the render takes every option's default (a new option cannot be missed).
+        from rgbde.cli.main import build_parser
 
-    cmd_render.run(build_parser().parse_args(["render", "--out", str(out / "render.png")]))
+        cmd_render.run(build_parser().parse_args(["render", "--out", str(out / "render.png"), "--overwrite"]))
 
-    print(f"2/4 simulating {args.sequences} sequence(s) of {args.seconds:g} s with the paper's fast hand-held motion")
-    paths = []
-    for k in range(args.sequences):
-        path = out / f"paper_motion_seed{args.seed + k}.h5"
-        cfg = SequenceConfig(seconds=args.seconds, seed=args.seed + k, motion="paper", rgb_scale=0.5,
-                             exposure_s=0.008, kinect_depth=True)
-        if not path.exists():  # a re-run reuses what it made
-            simulate_sequence(path, cfg)
-        paths.append(path)
+        print(f"2/4 simulating {args.sequences} sequence(s) of {args.seconds:g} s with the paper's fast hand-held "
+              f"motion")
+        for k, path in enumerate(paths):
+            cfg = SequenceConfig(seconds=args.seconds, seed=args.seed + k, motion="paper", rgb_scale=0.5,
+                                 exposure_s=0.008, kinect_depth=True)
+            if not path.exists():  # a re-run reuses what it made
+                simulate_sequence(path, cfg)
 
-    trackers = [t.strip() for t in args.trackers.split(",") if t.strip()]
-    have_weights = shipped_path("event").exists() and shipped_path("frame").exists()
-    if not have_weights:
-        print("   (no shipped weights in rgbde/weights/: running icp only)")
-        trackers = [t for t in trackers if t == "icp"] or ["icp"]
-    print(f"3/4 tracking with {', '.join(trackers)} at 30, 15 and 10 fps (paper protocol)")
-    sequences = {p.stem: load_sequence(p) for p in paths}
-    try:
-        results = evaluate_sequences(sequences, {t: tracker_factory(t) for t in trackers}, (30, 15, 10))
-        summary = summarise(results)
-        summary["protocol"] = "paper"
-        print("4/4 writing results, plots and the overlay video")
-        _write_outputs(out, summary, results, sequences, skip_video=True)  # one video below, not one per sequence
-        from rgbde.assets import default_object
-        from rgbde.viz.video import overlay_video
-
-        first = results[0]
-        overlay_video(sequences[first.name], {t: first.runs[t][30] for t in first.runs},
-                      out / f"{first.name}_overlay.mp4", mesh=default_object().mesh)
-        seq = sequences[first.name]
-        frame_panel(seq, seq.num_frames // 2, out / "panel.png")
-    finally:
-        for s in sequences.values():
-            s.close()
+        trackers = [t.strip() for t in args.trackers.split(",") if t.strip()]
+        have_weights = shipped_path("event").exists() and shipped_path("frame").exists()
+        if not have_weights:
+            print("   (no shipped weights in rgbde/weights/: running icp only)")
+            trackers = [t for t in trackers if t == "icp"] or ["icp"]
+        print(f"3/4 tracking with {', '.join(trackers)} at 30, 15 and 10 fps (paper protocol)")
+        sequences = {p.stem: load_sequence(p) for p in paths}
+        try:
+            results = evaluate_sequences(sequences, {t: tracker_factory(t) for t in trackers}, (30, 15, 10))
+            summary = summarise(results)
+            summary["protocol"] = "paper"
+            print("4/4 writing results, plots and the overlay video")
+            # The first sequence's video (at 30 fps): one video, not one per sequence.
+            _write_outputs(files, summary, results, sequences)
+            seq = sequences[first]
+            frame_panel(seq, seq.num_frames // 2, panel)
+        finally:
+            for s in sequences.values():
+                s.close()
     print()
     print(failure_table(summary))
     print(f"\nwrote into {out}/: render.png, panel.png, results.json, failures.png, error_vs_speed.png, "
-          f"{first.name}_overlay.mp4, and the sequences (*.h5)")
+          f"{first}_overlay.mp4, and the sequences (*.h5)")
     return 0

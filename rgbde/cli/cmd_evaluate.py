@@ -47,6 +47,7 @@ def register(sub) -> None:
                    help="folder for results.json, plots and videos")
     _weights_args(p)
     p.add_argument("--no-video", action="store_true", help="skip the overlay videos")
+    arg_types.add_overwrite(p, "the files in OUT")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run_evaluate)
 
@@ -57,6 +58,7 @@ def register(sub) -> None:
     q.add_argument("--tracker", default="cascade", help=", ".join(TRACKERS))
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output .npy of poses")
     q.add_argument("--video", type=arg_types.mp4_file, default=None, help="also write an overlay MP4")
+    arg_types.add_overwrite(q, "OUT and the video")
     q.add_argument("--realtime", action="store_true",
                    help="replay the sequence at its recorded rate through the streaming tracker (event packets "
                         "and frames as they arrive); report dropped frames, latency percentiles and peak memory")
@@ -111,28 +113,40 @@ def _open(path: Path, args):
     return seq
 
 
+def _inputs(args) -> dict:
+    """The files and folders a tracking command reads (rgbde/io/outputs.py: no output may be one of them)."""
+    return {"--data": args.data, "--event-weights": args.event_weights, "--frame-weights": args.frame_weights,
+            "--object": args.object}
+
+
 def _weights(args) -> dict:
     return {k: v for k, v in (("event", args.event_weights), ("frame", args.frame_weights)) if v is not None}
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
     from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
     from rgbde.track.protocol import Protocol
 
-    factories = {t: _factory(t, args) for t in args.trackers}
     sequences = {}
-    try:
-        for path in args.data:
-            sequences[_name(path)] = _open(path, args)
-        results = evaluate_sequences(sequences, factories, args.fps, protocol=Protocol.named(args.protocol))
-        summary = summarise(results)
-        summary["protocol"] = args.protocol
-        summary["backend"] = args.backend
+    with OutputPlan(inputs=_inputs(args), overwrite=args.overwrite) as plan:
+        paths = {}
         if args.out is not None:
-            _write_outputs(args.out, summary, results, sequences, skip_video=args.no_video, object_ref=args.object)
-    finally:
-        for seq in sequences.values():
-            seq.close()
+            names = [] if args.no_video else [_name(p) for p in args.data]
+            paths = {key: plan.file(path, "--out") for key, path in output_paths(args.out, names).items()}
+        factories = {t: _factory(t, args) for t in args.trackers}
+        try:
+            for path in args.data:
+                sequences[_name(path)] = _open(path, args)
+            results = evaluate_sequences(sequences, factories, args.fps, protocol=Protocol.named(args.protocol))
+            summary = summarise(results)
+            summary["protocol"] = args.protocol
+            summary["backend"] = args.backend
+            if args.out is not None:
+                _write_outputs(paths, summary, results, sequences, object_ref=args.object)
+        finally:
+            for seq in sequences.values():
+                seq.close()
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -147,64 +161,87 @@ def _name(path: Path) -> str:
     return path.stem if path.suffix else path.name
 
 
-def _write_outputs(out: Path, summary: dict, results, sequences: dict, *, skip_video: bool,
-                   object_ref: str | None = None) -> None:
+def output_paths(out: Path, video_names=()) -> dict:
+    """The files evaluation writes into ``out``: results.json, the two plots, an overlay video per name."""
+    paths = {"results": out / "results.json", "failures": out / "failures.png",
+             "error_vs_speed": out / "error_vs_speed.png"}
+    paths.update({("video", name): out / f"{name}_overlay.mp4" for name in video_names})
+    return paths
+
+
+def _write_outputs(paths: dict, summary: dict, results, sequences: dict, *, object_ref: str | None = None) -> None:
+    """Write the files of ``output_paths`` (there: their temporaries); the videos of the names it has."""
     from rgbde.assets import load_object
-    from rgbde.io.atomic import atomic_write_path
     from rgbde.viz.plots import error_vs_speed_plot, failures_plot
 
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_write_path(out / "results.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    failures_plot(summary, out / "failures.png")
-    error_vs_speed_plot(results, out / "error_vs_speed.png")
-    if not skip_video:
+    paths["results"].write_text(json.dumps(summary, indent=2) + "\n")
+    failures_plot(summary, paths["failures"])
+    error_vs_speed_plot(results, paths["error_vs_speed"])
+    videos = [r for r in results if ("video", r.name) in paths]
+    if videos:
         from rgbde.viz.video import overlay_video
 
         mesh = load_object(object_ref).mesh
-        for r in results:
+        for r in videos:
             fps = max(r.runs[next(iter(r.runs))])
-            overlay_video(sequences[r.name], {t: r.runs[t][fps] for t in r.runs}, out / f"{r.name}_overlay.mp4",
-                          mesh=mesh)
+            overlay_video(sequences[r.name], {t: r.runs[t][fps] for t in r.runs}, paths["video", r.name], mesh=mesh)
 
 
 def run_track(args: argparse.Namespace) -> int:
-    from rgbde.io.atomic import atomic_write_path
-    from rgbde.track.evaluate import track_sequence
-    from rgbde.track.protocol import Protocol
+    from rgbde.io.outputs import OutputPlan
 
-    with _open(args.data, args) as seq:
-        tracker = _factory(args.tracker, args)(seq)
-        if args.realtime:
-            return _track_realtime(args, seq, tracker)
-        # No resets: thresholds that never trigger.
-        never = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf,
-                         event_window=Protocol.named(args.protocol).event_window)
-        run = track_sequence(tracker, seq, protocol=never)
-        with atomic_write_path(args.out) as tmp:
-            with open(tmp, "wb") as f:
-                np.save(f, run.T_est)
-        te_mm, step_ms = mm_from_m(run.trans_err_m[1:].mean()), float(np.median(run.step_ms[1:]))
-        summary = {"poses": len(run.T_est), "mean_trans_err_mm": float(te_mm),
-                   "mean_rot_err_deg": float(run.rot_err_deg[1:].mean()), "median_step_ms": float(step_ms),
-                   "backend": args.backend, "protocol": args.protocol}
-        if args.json:
-            print(json.dumps(summary, indent=2))
-        else:
-            print(f"wrote {args.out}: {len(run.T_est)} poses; mean error {te_mm:.1f} mm, "
-                  f"{run.rot_err_deg[1:].mean():.1f} deg; median {step_ms:.1f} ms per frame ({args.backend})")
+    with OutputPlan(inputs=_inputs(args), overwrite=args.overwrite) as plan:
+        out = plan.file(args.out, "--out")
+        video = None if args.video is None else plan.file(args.video, "--video")
+        with _open(args.data, args) as seq:
+            tracker = _factory(args.tracker, args)(seq)
+            if args.realtime:
+                if video is not None:
+                    raise InputError("--video", "is not drawn with --realtime")
+                summary = _track_realtime(args, seq, tracker, out)
+            else:
+                summary = _track(args, seq, tracker, out, video)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif args.realtime:
+        print(f"wrote {args.out}: replayed {summary['frames']} frames at {args.speed:g}x "
+              f"({summary['source_fps']:.1f} fps): tracked {summary['tracked']}, dropped {summary['dropped']}; "
+              f"latency p50 {summary['latency_p50_ms']:.1f} ms, p90 {summary['latency_p90_ms']:.1f} ms, "
+              f"p99 {summary['latency_p99_ms']:.1f} ms; peak RSS {summary['peak_rss_mb']:.0f} MiB")
+    else:
+        print(f"wrote {args.out}: {summary['poses']} poses; mean error {summary['mean_trans_err_mm']:.1f} mm, "
+              f"{summary['mean_rot_err_deg']:.1f} deg; median {summary['median_step_ms']:.1f} ms per frame "
+              f"({args.backend})")
         if args.video is not None:
-            from rgbde.assets import load_object
-            from rgbde.viz.video import overlay_video
-
-            overlay_video(seq, {args.tracker: run}, args.video, mesh=load_object(args.object).mesh)
             print(f"wrote {args.video}")
     return 0
 
 
-def _track_realtime(args, seq, tracker) -> int:
+def _track(args, seq, tracker, out: Path, video: Path | None) -> dict:
+    """Track ``seq`` without resets; poses to ``out``, the overlay to ``video``; returns the summary."""
+    from rgbde.track.evaluate import track_sequence
+    from rgbde.track.protocol import Protocol
+
+    # No resets: thresholds that never trigger.
+    never = Protocol(name="none", max_translation_m=np.inf, max_rotation_deg=np.inf,
+                     event_window=Protocol.named(args.protocol).event_window)
+    run = track_sequence(tracker, seq, protocol=never)
+    with open(out, "wb") as f:
+        np.save(f, run.T_est)
+    if video is not None:
+        from rgbde.assets import load_object
+        from rgbde.viz.video import overlay_video
+
+        overlay_video(seq, {args.tracker: run}, video, mesh=load_object(args.object).mesh)
+    te_mm, step_ms = mm_from_m(run.trans_err_m[1:].mean()), float(np.median(run.step_ms[1:]))
+    return {"poses": len(run.T_est), "mean_trans_err_mm": float(te_mm),
+            "mean_rot_err_deg": float(run.rot_err_deg[1:].mean()), "median_step_ms": float(step_ms),
+            "backend": args.backend, "protocol": args.protocol}
+
+
+def _track_realtime(args, seq, tracker, out: Path) -> dict:
+    """Replay ``seq`` at its recorded rate through the streaming tracker; poses to ``out``; returns the summary."""
     from rgbde.geometry import rotation_error_deg, translation_error_m
-    from rgbde.io.atomic import atomic_write_path
     from rgbde.track.evaluate import source_fps
     from rgbde.track.stream import replay
 
@@ -216,9 +253,8 @@ def _track_realtime(args, seq, tracker) -> int:
         while last + 1 < len(report.frame_index) and report.frame_index[last + 1] <= k:
             last += 1
         poses[k] = report.poses[last]
-    with atomic_write_path(args.out) as tmp:
-        with open(tmp, "wb") as f:
-            np.save(f, poses)
+    with open(out, "wb") as f:
+        np.save(f, poses)
     summary = report.summary()
     summary.update({"tracker": args.tracker, "backend": args.backend, "speed": args.speed,
                     "source_fps": source_fps(seq), "protocol": args.protocol})
@@ -227,11 +263,4 @@ def _track_realtime(args, seq, tracker) -> int:
         summary["mean_trans_err_mm"] = float(mm_from_m(np.mean([translation_error_m(a, b)
                                                               for a, b in zip(report.poses, gt)])))
         summary["mean_rot_err_deg"] = float(np.mean([rotation_error_deg(a, b) for a, b in zip(report.poses, gt)]))
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(f"wrote {args.out}: replayed {summary['frames']} frames at {args.speed:g}x "
-              f"({summary['source_fps']:.1f} fps): tracked {summary['tracked']}, dropped {summary['dropped']}; "
-              f"latency p50 {summary['latency_p50_ms']:.1f} ms, p90 {summary['latency_p90_ms']:.1f} ms, "
-              f"p99 {summary['latency_p99_ms']:.1f} ms; peak RSS {summary['peak_rss_mb']:.0f} MiB")
-    return 0
+    return summary

@@ -23,30 +23,44 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--png", type=arg_types.output_file, default=None,
                    help="also draw a panel (events, last timestamps, RGB, depth) of --frame to this PNG")
+    arg_types.add_overwrite(p, "the --png file")
     p.add_argument("--frame", type=int, default=-1, help="frame index for --png (default: the last)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from rgbde.io import load_sequence
-    from rgbde.io.stats import sequence_stats
+    from rgbde.errors import InputError
+    from rgbde.io.outputs import OutputPlan
     from rgbde.recordings import inspect_recording
 
-    info = inspect_recording(args.path)
-    if info is not None:  # a raw recording, not a sequence
-        _emit(args.path, info, as_json=args.json)
-        return 0
-    with load_sequence(args.path) as seq:
+    with OutputPlan(inputs={"path": args.path}, overwrite=args.overwrite) as plan:
+        png = None if args.png is None else plan.file(args.png, "--png")
+        info = inspect_recording(args.path)
+        if info is not None:  # a raw recording, not a sequence
+            if png is not None:
+                raise InputError("--png", f"draws a sequence's frame; {args.path} is a recording (convert it first)")
+            _emit(args.path, info, as_json=args.json)
+            return 0
+        stats = _sequence_summary(args.path, png, args.frame)
+    _emit(args.path, stats, as_json=args.json)
+    return 0
+
+
+def _sequence_summary(path, png, frame: int) -> dict:
+    """The sequence's statistics (and its object); with ``png``, the panel of ``frame`` drawn there."""
+    from rgbde.io import load_sequence
+    from rgbde.io.stats import sequence_stats
+
+    with load_sequence(path) as seq:
         stats = sequence_stats(seq)
         if "object" in seq.meta:  # simulated: which object (the trackers' --object must match it)
             stats["object"] = {"name": seq.meta["object"], "diameter_m": seq.meta.get("object_diameter_m"),
                                "mesh_sha256": seq.meta.get("object_sha256")}
-        if args.png is not None:
+        if png is not None:
             from rgbde.viz.panel import frame_panel
 
-            frame_panel(seq, args.frame, args.png)
-    _emit(args.path, stats, as_json=args.json)
-    return 0
+            frame_panel(seq, frame, png)
+    return stats
 
 
 def _emit(path, summary: dict, *, as_json: bool) -> None:

@@ -27,7 +27,8 @@ def register(sub) -> None:
     q.add_argument("--name", default=None, help="the object's name (default: the mesh file's stem)")
     q.add_argument("--source", default=None, help="where the mesh came from (recorded for people)")
     q.add_argument("--licence", default=None, help="the mesh's licence (recorded for people)")
-    q.add_argument("--force", action="store_true", help="replace an existing object.json")
+    q.add_argument("--overwrite", "--force", dest="overwrite", action="store_true",
+                   help="replace an existing object.json")
     q.set_defaults(func=run_init)
     r = ops.add_parser("show", help="print an object's identity, size and appearance",
                        description="Load an object (embedded name or folder) as every command does and print "
@@ -39,9 +40,12 @@ def register(sub) -> None:
 
 def run_init(args: argparse.Namespace) -> int:
     from rgbde.assets import load_object, write_object_description
+    from rgbde.io.outputs import OutputPlan
 
-    path = write_object_description(args.mesh, args.diameter, name=args.name, source=args.source,
-                                    licence=args.licence, overwrite=args.force)
+    with OutputPlan(inputs={"mesh": args.mesh}) as plan:
+        plan.direct(args.mesh.parent / "object.json", "mesh (its object.json)")
+        path = write_object_description(args.mesh, args.diameter, name=args.name, source=args.source,
+                                        licence=args.licence, overwrite=args.overwrite)
     obj = load_object(path.parent)
     print(f"wrote {path}: {obj.name}, diameter {obj.diameter_m:.4f} m, extents "
           + " x ".join(f"{e:.4f}" for e in obj.extents_m) + f" m, {obj.mesh.num_triangles} triangles")

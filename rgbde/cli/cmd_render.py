@@ -31,10 +31,23 @@ def register(sub) -> None:
     p.add_argument("--object", default=None, metavar="REF",
                    help="an embedded object name or a folder with an object.json (default: the duck)")
     p.add_argument("--out", type=arg_types.output_file, default=Path("render.png"), help="output PNG path")
+    arg_types.add_overwrite(p, "OUT and OUT_depth.png")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
+
+    out = Path(args.out)
+    depth_out = out.with_name(out.stem + "_depth.png")
+    with OutputPlan(inputs={"--object": args.object}, overwrite=args.overwrite) as plan:
+        size, pixels = _render(args, plan.file(out, "--out"), plan.file(depth_out, "--out (its _depth.png)"))
+    print(f"wrote {out} and {depth_out} ({size}, object pixels: {pixels})")
+    return 0
+
+
+def _render(args, out: Path, depth_out: Path) -> tuple[str, int]:
+    """Render to ``out`` and ``depth_out``; returns the image size ``"WxH"`` and the object's pixel count."""
     from rgbde.viz.images import depth_to_colour, write_png
     from rgbde.assets import background_photo, load_object
     from rgbde.geometry import pose_from_rotvec_translation, rad_from_deg
@@ -52,9 +65,6 @@ def run(args: argparse.Namespace) -> int:
         background = Background(photo, args.background_distance)
     obj = load_object(args.object)
     result = Renderer().render(obj.mesh, T_cam_obj, camera, ambient_ratio=args.ambient, background=background)
-    out = Path(args.out)
-    depth_out = out.with_name(out.stem + "_depth.png")
     write_png(out, result.rgb)
     write_png(depth_out, depth_to_colour(result.depth))
-    print(f"wrote {out} and {depth_out} ({camera.width}x{camera.height}, object pixels: {int(result.mask.sum())})")
-    return 0
+    return f"{camera.width}x{camera.height}", int(result.mask.sum())

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from rgbde.cli import arg_types
+from rgbde.cli.realism_args import add_realism_arguments, realism_from_args
 
 
 def register(sub) -> None:
@@ -50,7 +51,8 @@ def register(sub) -> None:
         q.add_argument("--background-sway", type=arg_types.nonnegative_float, default=0.0, metavar="PX_PER_S",
                        help="sway the background horizontally (sinusoid, 2 s period) with this peak speed in "
                             "event-camera pixels per second: clutter that fires events (default 0: static)")
-        q.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+        add_realism_arguments(q)
+        arg_types.add_overwrite(q, "OUT")
         q.add_argument("--no-progress", action="store_true", help="no progress bar (batch jobs, logs)")
         q.add_argument("--out", type=Path, required=True,
                        help="output: a .h5 file (our layout) or a folder (the paper's layout)")
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         max_angular_speed_deg_s=args.max_angular_speed, contrast_threshold=args.contrast,
         noise=not args.no_noise, rgb_scale=args.rgb_scale, exposure_s=args.exposure,
         kinect_depth=not args.ideal_depth, depth_calibrated=not args.uncalibrated_depth,
-        background_sway_px_s=args.background_sway,
+        background_sway_px_s=args.background_sway, realism=realism_from_args(args),
     )
     out = Path(args.out)
     h5 = out.suffix.lower() in (".h5", ".hdf5")

@@ -35,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stop-after", type=arg_types.count, metavar="E",
                    help="stop after E epochs of this call (resumable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start afresh instead of continuing the run in OUT (that run stays until the new one "
+                        "is complete)")
 
 
 def register(sub) -> None:
@@ -58,6 +61,7 @@ def register(sub) -> None:
                    help="training samples to average over (default 2048)")
     q.add_argument("--seed", type=arg_types.seed, default=0, help="which samples (default 0)")
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output weights file")
+    arg_types.add_overwrite(q, "OUT")
     q.set_defaults(func=run_precise_bn)
 
     t = sub.add_parser("test-time", help="set how a weights file's net runs at test time (view averaging)",
@@ -72,11 +76,13 @@ def register(sub) -> None:
     t.add_argument("--mode", choices=["none", "mirror", "flip4", "d4"], required=True,
                    help="test-time mode (passes of the net per input: 1, 2, 4, 8)")
     t.add_argument("--out", type=arg_types.output_file, required=True,
-                   help="output weights file (may be --weights itself)")
+                   help="output weights file (may be --weights itself, with --overwrite)")
+    arg_types.add_overwrite(t, "OUT")
     t.set_defaults(func=run_test_time)
 
 
 def run(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
     from rgbde.learn.train import train, train_config
 
     overrides = {}
@@ -95,13 +101,28 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(args.init, "no such weights file (--init)")
         overrides["init_weights"] = str(args.init.resolve())
     cfg = train_config(args.config, **overrides)
-    result = train(args.kind, cfg, out=args.out, data=args.data, val_data=args.val, on_the_fly=args.on_the_fly,
-                   progress=not args.no_progress, stop_after_epochs=args.stop_after, object_ref=args.object)
-    print(f"{result.epochs_done} epochs; best validation loss {result.best_val_loss:.5f}; run in {result.out}")
+    inputs = {"--data": args.data, "--val": args.val, "--init": args.init, "--config": args.config,
+              "--object": args.object}
+    with OutputPlan(inputs=inputs, overwrite=args.overwrite) as plan:
+        # An existing run is continued in place; --overwrite trains afresh beside it and swaps at the end.
+        out = plan.folder(args.out) if args.overwrite else plan.in_place(args.out)
+        result = train(args.kind, cfg, out=out, data=args.data, val_data=args.val, on_the_fly=args.on_the_fly,
+                       progress=not args.no_progress, stop_after_epochs=args.stop_after, object_ref=args.object)
+    print(f"{result.epochs_done} epochs; best validation loss {result.best_val_loss:.5f}; run in {args.out}")
     return 0
 
 
 def run_precise_bn(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
+
+    with OutputPlan(inputs={"--weights": args.weights, "--data": args.data}, overwrite=args.overwrite) as plan:
+        seen = _precise_bn(args, plan.file(args.out, "--out"))
+    print(f"wrote {args.out}: batch-norm statistics of {seen} training samples of {args.data}")
+    return 0
+
+
+def _precise_bn(args, out: Path) -> int:
+    """Write the weights with recomputed batch-norm statistics to ``out``; returns the samples seen."""
     import numpy as np
 
     from rgbde.errors import InputError
@@ -123,20 +144,22 @@ def run_precise_bn(args: argparse.Namespace) -> int:
     seen = recompute_bn_stats(model, subset_batches(dataset, args.samples, 64, args.seed, 0))
     meta = dict(meta)
     meta["precise_bn"] = {"samples": seen, "data": args.data.name, "seed": args.seed}
-    save_weights(args.out, model.eval(), meta)
-    print(f"wrote {args.out}: batch-norm statistics of {seen} training samples of {args.data}")
-    return 0
+    save_weights(out, model.eval(), meta)
+    return seen
 
 
 def run_test_time(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
     from rgbde.learn.weights import load_weights, save_weights
 
-    model, meta = load_weights(args.weights, kind=args.kind, test_time=False)
-    meta = dict(meta)
-    if args.mode == "none":
-        meta.pop("test_time", None)
-    else:
-        meta["test_time"] = args.mode
-    save_weights(args.out, model, meta)
+    with OutputPlan(inputs={"--weights": args.weights}, overwrite=args.overwrite) as plan:
+        out = plan.file(args.out, "--out", allow_input=True)  # the weights are read whole before writing
+        model, meta = load_weights(args.weights, kind=args.kind, test_time=False)
+        meta = dict(meta)
+        if args.mode == "none":
+            meta.pop("test_time", None)
+        else:
+            meta["test_time"] = args.mode
+        save_weights(out, model, meta)
     print(f"wrote {args.out}: test-time mode {args.mode}")
     return 0

@@ -27,17 +27,27 @@ def register(sub) -> None:
     p.add_argument("--object", default=None, metavar="REF",
                    help="the object the weights were trained for: an embedded name or a folder with an object.json "
                         "(`rgbde object init`); default: the duck")
+    p.add_argument("--realism", choices=["clean", "real"], default="clean",
+                   help="real: the samples get the real-world effects of hand-held recordings (a 3D hand, a "
+                        "passer-by, flicker, sensor artifacts; docs/training.md) on top of the weights' data config")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    arg_types.add_overwrite(p, "the plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from rgbde.io.outputs import OutputPlan
     from rgbde.learn.validate import breakdown_plot_path, validate
 
-    r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
-                 progress=not (args.no_progress or args.json), plot=args.plot,
-                 breakdown=args.breakdown, object_ref=args.object)
+    with OutputPlan(inputs={"--weights": args.weights, "--object": args.object}, overwrite=args.overwrite) as plan:
+        plot = None if args.plot is None else plan.file(args.plot, "--plot")
+        if plot is not None and args.breakdown:  # validate draws it beside the plot it is given
+            plan.file(breakdown_plot_path(args.plot), "--plot (its _breakdown.png)",
+                      temporary=breakdown_plot_path(plot))
+        r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
+                     progress=not (args.no_progress or args.json), plot=plot,
+                     breakdown=args.breakdown, object_ref=args.object, realism=args.realism)
     if args.json:
         print(json.dumps(r, sort_keys=True))
     else:

@@ -90,8 +90,9 @@ def acquire_lock(path: str | os.PathLike, *, flag: str | None = None) -> Path:
         except FileExistsError:
             _take_over_if_stale(path, lock, flag)
             continue
-        except OSError as exc:
-            raise os_error(path, exc) from None
+        except OSError as exc:  # the folder is not writable: name the output, not its lock
+            exc.filename = None
+            raise os_error(path, exc, f"cannot write in {lock.parent}") from None
         try:
             os.write(fd, f"{os.getpid()} {_host()}\n".encode())
         finally:
@@ -192,6 +193,7 @@ class OutputPlan:
         self.inputs = [(flag, p) for flag, value in (inputs or {}).items() for p in _expand(value)]
         self._outputs: list[tuple[str, Path, Path | None, str]] = []  # (flag, final, temporary or None, kind)
         self._locks: list[Path] = []
+        self._names: dict[str, str] = {}  # temporary -> output, for messages
 
     # ---------------------------------------------------------------- declaring
 
@@ -207,12 +209,13 @@ class OutputPlan:
         if path.is_dir():
             raise InputError(flag, f"{path} is a folder; expected a file path")
         self._check(path, flag, folder=False, allow_input=allow_input)
+        self._claim(path, flag)  # first: a run writing it now is named as such
         if path.exists() and not self.overwrite:
             raise InputError(path, "already exists; pass --overwrite to replace it")
         tmp = Path(temporary) if temporary is not None else temporary_path(path)
-        self._claim(path, flag)
         remove_path(tmp)
         self._outputs.append((flag, path, tmp, "file"))
+        self._remember(tmp, path)
         return tmp
 
     def folder(self, path, flag: str = "--out") -> Path:
@@ -224,13 +227,25 @@ class OutputPlan:
         for f, p in self.inputs:
             if _inside(p, path) or (path.exists() and _same(p, path)):
                 raise InputError(flag, f"{path} would replace the folder holding the input {p} ({f})")
+        self._claim(path, flag)
         if path.is_dir() and any(path.iterdir()) and not self.overwrite:
             raise InputError(path, "folder exists and is not empty; pass --overwrite to replace it")
         tmp = temporary_path(path)
-        self._claim(path, flag)
         remove_path(tmp)
         self._outputs.append((flag, path, tmp, "folder"))
+        self._remember(tmp, path)
         return tmp
+
+    def direct(self, path, flag: str = "--out") -> Path:
+        """Check and lock an output file that its writer writes itself, atomically (a shard, ``object.json``);
+        returns ``path``. Whether an existing one may be replaced is the writer's decision."""
+        path = Path(path)
+        if path.is_dir():
+            raise InputError(flag, f"{path} is a folder; expected a file path")
+        self._check(path, flag, folder=False)
+        self._claim(path, flag)
+        self._outputs.append((flag, path, None, "direct"))
+        return path
 
     def in_place(self, path, flag: str = "--out") -> Path:
         """Check and lock a folder that is written in place (a resumable run or dataset); returns ``path``.
@@ -255,10 +270,10 @@ class OutputPlan:
                 raise InputError(path, "already exists; pass --overwrite to replace it")
             if _inside(path, p):
                 raise InputError(flag, f"{path} lies inside the input {p} ({f}); write outside it")
-        for f, p, _, _ in self._outputs:
+        for f, p, _, kind in self._outputs:
             if _same(path, p):
                 raise InputError(flag, f"{path} is also the output of {f}; give them different paths")
-            if _inside(path, p) or _inside(p, path):
+            if kind != "in_place" and (_inside(path, p) or _inside(p, path)):
                 raise InputError(flag, f"{path} and the output of {f} ({p}) lie inside one another")
 
     def _claim(self, path: Path, flag: str) -> None:
@@ -275,6 +290,8 @@ class OutputPlan:
         try:
             if exc_type is None:
                 self.commit()
+            else:
+                self._name_outputs_in(exc)
         finally:
             for _, _, tmp, _ in self._outputs:
                 if tmp is not None:
@@ -292,29 +309,48 @@ class OutputPlan:
             try:
                 fsync_tree(tmp)
             except OSError as exc:
+                exc.filename = str(final)
                 raise os_error(final, exc) from None
         done: list[tuple[Path, Path | None]] = []  # (final, its earlier version kept aside, or None)
-        try:
-            for _, final, tmp in moves:
+        for _, final, tmp in moves:
+            try:
                 kept = _keep_aside(final)
-                done.append((final, kept))
-                if os.path.isdir(tmp) and os.path.lexists(final):
-                    remove_path(final)  # an empty folder the user made
-                os.replace(tmp, final)
-        except OSError as exc:
-            for final, kept in reversed(done):
-                _put_back(final, kept)
-            raise os_error(final, exc) from None
+                try:
+                    if os.path.isdir(tmp) and os.path.lexists(final):
+                        remove_path(final)  # an empty folder the user made
+                    os.replace(tmp, final)
+                except OSError:
+                    _undo_keep_aside(final, kept)
+                    raise
+            except OSError as exc:
+                for moved, earlier in reversed(done):
+                    _put_back(moved, earlier)
+                exc.filename = str(final)
+                raise os_error(final, exc) from None
+            done.append((final, kept))
         for _, kept in done:
             if kept is not None:
                 remove_path(kept)
         self._outputs = [(f, p, None, k) for f, p, _, k in self._outputs]
 
+    def _remember(self, tmp: Path, path: Path) -> None:
+        for t, p in ((tmp.absolute(), path.absolute()), (tmp, path), (tmp.name, path.name)):
+            self._names[str(t)] = str(p)
+
+    def _name_outputs_in(self, exc: BaseException) -> None:
+        """A writer's error names the output, not the temporary it was writing."""
+        if isinstance(exc, InputError):
+            exc.where, exc.problem = self.public(exc.where), self.public(exc.problem)
+            exc.args = (f"{exc.where}: {exc.problem}",)
+        elif isinstance(exc, OSError):
+            for attr in ("filename", "filename2"):
+                if isinstance(getattr(exc, attr), str):
+                    setattr(exc, attr, self.public(getattr(exc, attr)))
+
     def public(self, text: str) -> str:
         """``text`` with every temporary's name replaced by its output's (for messages from writers)."""
-        for _, final, tmp, _ in self._outputs:
-            if tmp is not None:
-                text = text.replace(str(tmp), str(final))
+        for tmp, final in self._names.items():
+            text = text.replace(tmp, final)
         return text
 
 
@@ -337,9 +373,23 @@ def _keep_aside(final: Path) -> Path | None:
     return old
 
 
+def _undo_keep_aside(final: Path, kept: Path | None) -> None:
+    """After a failed move over ``final``: a folder moved aside goes back; a file's hard link goes (``final`` is
+    still that file)."""
+    if kept is None:
+        return
+    with contextlib.suppress(OSError):
+        if os.path.isdir(kept) and not os.path.lexists(final):
+            os.rename(kept, final)
+        else:
+            remove_path(kept)
+
+
 def _put_back(final: Path, kept: Path | None) -> None:
+    """Undo a finished move over ``final``: its earlier version back in place, or (there was none) it removed."""
     with contextlib.suppress(OSError):
         if kept is None:
+            remove_path(final)
             return
         if os.path.isdir(kept):
             remove_path(final)
