@@ -99,9 +99,13 @@ def test_existing_frame_shards_are_skipped(tmp_path):
     stored = shards.read_header(path)[0]["config"]
     assert stored == registry.config_as_stored(cfg) != registry.config_to_dict(cfg)
     assert stored["radius_range_m"] == list(cfg.radius_range_m)
-    # Another config is still a mismatch, regenerated.
+    # Another config is still a mismatch: the user's data, refused unless overwrite.
     other = fs.FrameDataConfig(input_size=32, radius_range_m=(0.5, 1.0))
-    _, written = shards.write_shard(tmp_path, "frame", other, n=2, seed=1, shard=0, num_shards=1, progress=False)
+    with pytest.raises(InputError, match="another dataset .another data config.*--overwrite"):
+        shards.write_shard(tmp_path, "frame", other, n=2, seed=1, shard=0, num_shards=1, progress=False)
+    assert path.stat().st_mtime_ns == stamp
+    _, written = shards.write_shard(tmp_path, "frame", other, n=2, seed=1, shard=0, num_shards=1, progress=False,
+                                    overwrite=True)
     assert written
 
 
@@ -148,7 +152,11 @@ def test_mismatched_and_missing_shards_are_clear_errors(reference, tmp_path):
     with pytest.raises(InputError, match="missing shards"):
         shards.open_dataset(tmp_path)
     assert len(shards.open_dataset(tmp_path, allow_partial=True)) == 3
-    _write(tmp_path, seed=6, which=[1])  # another dataset's shard in the same folder
+    with pytest.raises(InputError, match="another dataset .seed 5, not 6"):  # refused before anything is written
+        _write(tmp_path, seed=6, which=[1])
+    assert not (tmp_path / "event-00001-of-00002.shard").exists()
+    # Another dataset's shard in the same folder (written alone, as an array job's shard would be).
+    shards.write_shard(tmp_path, "event", CFG, n=6, seed=6, shard=1, num_shards=2, progress=False)
     with pytest.raises(InputError, match="seed"):
         shards.open_dataset(tmp_path)
     with pytest.raises(InputError, match="kind"):

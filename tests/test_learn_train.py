@@ -11,6 +11,7 @@ import torch
 
 from rgbde.errors import InputError
 from rgbde.learn import registry, shards
+from rgbde.learn.checkpoint import load_checkpoint, save_checkpoint
 from rgbde.learn.train import TrainConfig, cpu_has_native_bf16, epoch_order, rank_batches, train, train_config
 
 SIZE = 48
@@ -45,7 +46,7 @@ def data(tmp_path_factory):
 
 
 def _state(path):
-    return torch.load(path / "last.pt", weights_only=False)
+    return load_checkpoint(path / "last.pt")
 
 
 def test_two_epochs_equal_one_plus_resume_plus_one(data, tmp_path):
@@ -141,7 +142,7 @@ def _ddp_worker(rank, world, port, data, out, result):
 
     torch.set_num_threads(1)
     res = train("event", tiny_config(epochs=1), out=out, data=data, progress=False)
-    state = torch.load(out / "last.pt", weights_only=False) if rank == 0 else None
+    state = load_checkpoint(out / "last.pt") if rank == 0 else None
     dist.barrier()
     with open(result / f"rank{rank}.json", "w") as f:
         json.dump({"epochs": res.epochs_done, "loss": res.rows[-1]["train_loss"],
@@ -478,6 +479,6 @@ def test_a_damaged_checkpoint_is_named_and_left_alone(data, tmp_path):
     with pytest.raises(InputError, match="last.pt: cannot be read as a training checkpoint"):
         train("event", tiny_config(epochs=1), out=run, data=data, progress=False)
     assert (run / "last.pt").read_bytes() == junk
-    torch.save({"something": 1}, run / "last.pt")
+    save_checkpoint(run / "last.pt", {"something": 1})
     with pytest.raises(InputError, match="last.pt: is not an rgbde training checkpoint"):
         train("event", tiny_config(epochs=1), out=run, data=data, progress=False)

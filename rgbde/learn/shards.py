@@ -11,11 +11,23 @@ Shard file ``<kind>-<K:05d>-of-<M:05d>.shard``: the magic ``RGBDESH1``, an
 8-byte little-endian header length, a JSON header (sorted keys: kind, seed,
 sizes, data config, the object's identity (name, diameter, mesh SHA-256; a
 header without one is of the default object), array layout, per-array
-statistics, SHA-256 of the payload, the generator's ``rendering`` version), then each array C-ordered at a 64-byte aligned offset. Arrays are
-stacked samples: the kind's input keys (float16) and ``label`` ((n, 6)
-float32). Files are written to a temporary sibling and renamed (atomic); an
-existing shard that validates is skipped, so a killed job resumes where it
-stopped. Reading memory-maps the arrays.
+statistics, SHA-256 of the payload, the generator's ``rendering`` version),
+then each array C-ordered at a 64-byte aligned offset. Arrays are stacked
+samples: the kind's input keys (float16) and ``label`` ((n, 6) float32).
+Files are written to a temporary sibling and renamed (atomic); an existing
+shard that validates is skipped, so a killed job resumes where it stopped.
+Reading memory-maps the arrays.
+
+Reading trusts nothing in the header: every array's dtype must be one of
+``DTYPES`` (plain little-endian numbers: no object, void or structured
+dtype), its shape, byte count and 64-byte aligned offset must agree and lie
+inside the file, and arrays may not overlap, before anything is mapped. Each
+array's layout entry carries the CRC32C of its bytes (``crc32c``), checked the
+first time a process maps the file (``load_shard``; again only if the file
+changes); a shard written before the CRCs (no ``crc32c`` entries) is checked
+against its payload SHA-256 instead. A mismatch is an ``InputError`` naming the
+file and the array. Any header field a reader relies on (kind, seed, sizes,
+statistics, object) must have its type.
 
 ``RENDERING_VERSION`` names how the samples' images were rendered; a shard
 written by another version (or, lacking the key, by version 1) is regenerated
@@ -28,6 +40,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import mmap
 import os
 import re
 from dataclasses import dataclass
@@ -35,8 +48,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rgbde.errors import InputError
+from rgbde.errors import InputError, exception_text
 from rgbde.io.atomic import atomic_write_path
+from rgbde.io.checksum import crc32c
 from rgbde.learn import registry
 from rgbde.render.renderer import RENDERING_VERSION  # recorded in shard headers
 
@@ -45,6 +59,13 @@ FORMAT_VERSION = 1
 ALIGN = 64
 BACKGROUND_STREAM = 0x42470000  # distinguishes background seeds from sample seeds
 _NAME = re.compile(r"^(?P<kind>[a-z]+)-(?P<k>\d{5})-of-(?P<m>\d{5})\.shard$")
+#: The dtypes a shard may hold (``np.dtype.str``): plain little-endian numbers and booleans.
+DTYPES = frozenset({"<f2", "<f4", "<f8", "|i1", "<i2", "<i4", "<i8", "|u1", "<u2", "<u4", "<u8", "|b1"})
+#: Dataset fields every writer records, and what ``dataset_header`` stores them as.
+_FIELD_TYPES = {"kind": str, "seed": int, "n_total": int, "shard": int, "num_shards": int, "start": int,
+                "count": int, "config": dict, "stats": dict}
+#: Files whose payload this process has checked: ``(path, device, inode, size, mtime_ns, ctime_ns)``.
+_VERIFIED: set[tuple] = set()
 
 
 # ---------------------------------------------------------------- samples
@@ -133,8 +154,12 @@ def encode_shard(header: dict, arrays: dict[str, np.ndarray]) -> bytes:
     layout, chunks, offset = {}, [], 0
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
+        if a.dtype.str not in DTYPES:
+            raise ValueError(f"array {name!r}: a shard cannot hold dtype {a.dtype.str!r}; expected one of "
+                             f"{sorted(DTYPES)}")
         data = a.tobytes()
-        layout[name] = {"dtype": a.dtype.str, "shape": list(a.shape), "offset": offset, "nbytes": len(data)}
+        layout[name] = {"dtype": a.dtype.str, "shape": list(a.shape), "offset": offset, "nbytes": len(data),
+                        "crc32c": crc32c(data)}
         chunks.append(data + b"\0" * _pad(len(data)))
         offset += len(data) + _pad(len(data))
     payload = b"".join(chunks)
@@ -162,56 +187,147 @@ def read_header(path: str | os.PathLike) -> tuple[dict, int]:
         raise InputError(path, "truncated shard header")
     try:
         header = json.loads(text.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(path, f"corrupt shard header: {exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise InputError(path, f"corrupt shard header: {exception_text(exc)}") from None
+    if not isinstance(header, dict):
+        raise InputError(path, f"corrupt shard header: a JSON {type(header).__name__}, expected an object")
     if header.get("format") != FORMAT_VERSION:
         raise InputError(path, f"unsupported shard format {header.get('format')!r}; expected {FORMAT_VERSION}")
     return header, 16 + n
 
 
-def validate_shard(path: str | os.PathLike, *, expect: dict | None = None, check_hash: bool = True) -> dict:
-    """Check a shard's header, size, checksum and (optionally) header fields; returns the header.
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
 
-    ``expect`` maps header keys to required values (kind, seed, sizes, config);
-    a mismatch is an ``InputError`` naming the field.
-    """
-    path = Path(path)
+
+def _check_layout(path: Path, header: dict, payload_bytes: int) -> dict:
+    """The header's array layout, each entry checked against the allow-list and the ``payload_bytes`` present."""
+    layout = header.get("arrays")
+    if not isinstance(layout, dict):
+        raise InputError(path, "shard header lacks its array layout")
+    spans = []
+    for name, a in layout.items():
+        if not isinstance(a, dict) or not {"dtype", "shape", "offset", "nbytes"} <= set(a):
+            raise InputError(path, f"shard array {name!r} has no dtype, shape, offset and nbytes")
+        if not isinstance(a["dtype"], str) or a["dtype"] not in DTYPES:
+            raise InputError(path, f"shard array {name!r} has dtype {a['dtype']!r}; a shard holds only "
+                                   f"{', '.join(sorted(DTYPES))}")
+        shape, offset, nbytes = a["shape"], a["offset"], a["nbytes"]
+        if not isinstance(shape, list) or not all(_is_int(d) and d >= 0 for d in shape) or len(shape) > 32:
+            raise InputError(path, f"shard array {name!r} has shape {shape!r}, not a list of sizes >= 0")
+        if not (_is_int(offset) and _is_int(nbytes) and offset >= 0 and offset % ALIGN == 0):
+            raise InputError(path, f"shard array {name!r} has offset {offset!r} and nbytes {nbytes!r}; expected "
+                                   f"whole numbers, the offset >= 0 and a multiple of {ALIGN}")
+        expected = int(np.prod(shape, dtype=object)) * np.dtype(a["dtype"]).itemsize
+        if nbytes != expected:
+            raise InputError(path, f"shard array {name!r} of shape {tuple(shape)} and dtype {a['dtype']} needs "
+                                   f"{expected} bytes, its header says {nbytes}")
+        if offset + nbytes > payload_bytes:
+            raise InputError(path, f"truncated shard: array {name!r} ends at payload byte {offset + nbytes}, "
+                                   f"the file holds {payload_bytes}")
+        crc = a.get("crc32c")
+        if crc is not None and not (_is_int(crc) and 0 <= crc < 1 << 32):
+            raise InputError(path, f"shard array {name!r} has checksum {crc!r}, not a CRC32C")
+        spans.append((offset, offset + nbytes, name))
+    spans.sort()
+    for (_, end, first), (start, _, second) in zip(spans, spans[1:]):
+        if start < end:
+            raise InputError(path, f"shard arrays {first!r} and {second!r} overlap")
+    return layout
+
+
+def _check_fields(path: Path, header: dict) -> None:
+    """The dataset fields readers use have their types (a shard's header is data, not code)."""
+    for key, kind in _FIELD_TYPES.items():
+        value = header.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise InputError(path, f"shard header field {key!r} is {value!r}, expected a {kind.__name__}")
+    if not (0 <= header["shard"] < header["num_shards"] and header["count"] >= 0 and header["start"] >= 0):
+        raise InputError(path, f"shard header says shard {header['shard']} of {header['num_shards']}, samples "
+                               f"{header['start']} + {header['count']}")
+    for name, st in header["stats"].items():
+        value = st.get("max_abs") if isinstance(st, dict) else None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(path, f"shard header statistics of {name!r} are {st!r}, expected a max_abs number")
+    obj = header.get("object")
+    if obj is not None and not (isinstance(obj, dict) and isinstance(obj.get("name"), str)
+                                and isinstance(obj.get("mesh_sha256"), str)):
+        raise InputError(path, f"shard header object {obj!r} lacks a name and mesh_sha256")
+
+
+def _verify_payload(path: Path, header: dict, start: int, *, again: bool = False) -> None:
+    """Check every array's CRC32C (a shard without them: the payload SHA-256), once per process per file."""
+    st = path.stat()
+    key = (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    if key in _VERIFIED and not again:
+        return
+    layout = header["arrays"]
+    with open(path, "rb") as f:
+        mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) if st.st_size else b""
+        try:
+            with memoryview(mapped) as view:
+                if all("crc32c" in a for a in layout.values()):
+                    bad = [name for name, a in sorted(layout.items())
+                           if crc32c(view[start + a["offset"]:start + a["offset"] + a["nbytes"]]) != a["crc32c"]]
+                else:
+                    bad = [] if hashlib.sha256(view[start:]).hexdigest() == header.get("sha256") else ["payload"]
+        finally:
+            if isinstance(mapped, mmap.mmap):
+                mapped.close()
+    if bad:
+        raise InputError(path, f"shard checksum mismatch in {', '.join(bad)} (corrupt or partly written file); "
+                               "regenerate it with rgbde dataset")
+    _VERIFIED.add(key)
+
+
+def _checked_header(path: Path, expect: dict | None) -> tuple[dict, int]:
+    """``(header, payload_offset)`` with the layout, the dataset fields and ``expect`` checked."""
     header, start = read_header(path)
-    size = path.stat().st_size
     try:
-        layout = header["arrays"]
-        end = max((a["offset"] + a["nbytes"] for a in layout.values()), default=0)
-    except (KeyError, TypeError):
-        raise InputError(path, "shard header lacks its array layout") from None
-    if size < start + end:
-        raise InputError(path, f"truncated shard: {size} bytes, header promises {start + end}")
+        size = path.stat().st_size
+    except OSError as exc:
+        raise InputError(path, f"cannot read shard: {exc}") from None
+    _check_layout(path, header, size - start)
+    _check_fields(path, header)
     for key, value in (expect or {}).items():
         if header.get(key) != value:
             raise InputError(path, f"shard {key} is {header.get(key)!r}, expected {value!r} (mismatched dataset)")
+    return header, start
+
+
+def validate_shard(path: str | os.PathLike, *, expect: dict | None = None, check_hash: bool = True) -> dict:
+    """Check a shard's header, layout, size, checksums and (optionally) header fields; returns the header.
+
+    ``expect`` maps header keys to required values (kind, seed, sizes, config);
+    a mismatch is an ``InputError`` naming the field. ``check_hash``: check the
+    payload's checksums now (even if this process checked them before).
+    """
+    path = Path(path)
+    header, start = _checked_header(path, expect)
     if check_hash:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            f.seek(start)
-            remaining = size - start
-            while remaining > 0:
-                block = f.read(min(1 << 24, remaining))
-                if not block:
-                    break
-                h.update(block)
-                remaining -= len(block)
-        if h.hexdigest() != header.get("sha256"):
-            raise InputError(path, "shard checksum mismatch (corrupt or partly written file)")
+        _verify_payload(path, header, start, again=True)
     return header
 
 
 def load_shard(path: str | os.PathLike, *, check_hash: bool = False) -> tuple[dict, dict[str, np.ndarray]]:
-    """``(header, arrays)``; the arrays are read-only memory maps of the file."""
-    header = validate_shard(path, check_hash=check_hash)
-    _, start = read_header(path)
+    """``(header, arrays)``; the arrays are read-only memory maps of the file.
+
+    The header and layout are checked before mapping and the payload's
+    checksums the first time this process loads the file (``check_hash``: every
+    time), so a damaged shard is an ``InputError`` naming it, never a crash or a
+    NaN loss.
+    """
+    path = Path(path)
+    header, start = _checked_header(path, None)
+    _verify_payload(path, header, start, again=check_hash)
     arrays = {}
     for name, a in header["arrays"].items():
-        arrays[name] = np.memmap(path, dtype=np.dtype(a["dtype"]), mode="r", offset=start + a["offset"],
-                                 shape=tuple(a["shape"]))
+        dtype, shape = np.dtype(a["dtype"]), tuple(a["shape"])
+        if a["nbytes"] == 0:
+            arrays[name] = np.zeros(shape, dtype)
+            arrays[name].flags.writeable = False
+        else:
+            arrays[name] = np.memmap(path, dtype=dtype, mode="r", offset=start + a["offset"], shape=shape)
     return header, arrays
 
 
@@ -255,13 +371,15 @@ def dataset_header(kind: str, cfg, *, n: int, seed: int, shard: int, num_shards:
 
 def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int, shard: int, num_shards: int,
                 progress: bool = True, maker: SampleMaker | None = None,
-                object_ref: str | None = None) -> tuple[Path, bool]:
+                object_ref: str | None = None, overwrite: bool = False) -> tuple[Path, bool]:
     """Write shard ``shard`` of ``num_shards`` into ``out_dir``; returns ``(path, written)``.
 
     The samples show ``object_ref`` (``rgbde.assets.load_object``; default: the
     duck) or ``maker``'s object. An existing file that validates against this
-    dataset, object included, is kept (``written`` is False); an invalid one is
-    regenerated.
+    dataset, object included, is kept (``written`` is False); a damaged one, or
+    one of an older rendering, is regenerated; a readable shard of another
+    dataset (kind, seed, size, sharding, config or object) is an ``InputError``
+    unless ``overwrite``.
     """
     from tqdm import tqdm
 
@@ -272,7 +390,8 @@ def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int
     header = dataset_header(kind, cfg, n=n, seed=seed, shard=shard, num_shards=num_shards,
                             object_identity=maker.object_identity)
     if path.exists():
-        _refuse_other_object(path, header["object"])
+        if not overwrite:
+            _refuse_other_dataset(path, header)
         try:
             validate_shard(path, expect={k: header[k] for k in ("kind", "seed", "n_total", "shard", "num_shards",
                                                                    "config", "rendering")})
@@ -299,27 +418,62 @@ def write_shard(out_dir: str | os.PathLike, kind: str, cfg, *, n: int, seed: int
     return path, True
 
 
-def _refuse_other_object(path: Path, identity: dict) -> None:
-    """A readable shard of another object is the user's data, not a broken file: refuse to replace it."""
+#: The header fields that say which dataset a shard belongs to (with its object).
+DATASET_KEYS = ("kind", "seed", "n_total", "num_shards", "config")
+
+
+def _other_dataset(path: Path, header: dict) -> str | None:
+    """How the readable shard at ``path`` belongs to another dataset than ``header``'s; None if it does not.
+
+    An unreadable or damaged file is no one's data (None): it is regenerated.
+    """
     try:
         found, _ = read_header(path)
+        _check_fields(path, found)
     except InputError:
-        return  # unreadable: regenerated like any invalid shard
-    other = shard_object(found)
+        return None
+    other, identity = shard_object(found), header["object"]
     if other != identity:
-        raise InputError(path, f"holds samples of object {other['name']!r} ({other['mesh_sha256'][:12]}), not "
-                               f"{identity['name']!r} ({identity['mesh_sha256'][:12]}); write this dataset to "
-                               "another --out folder")
+        return (f"holds samples of object {other['name']!r} ({other['mesh_sha256'][:12]}), not "
+                f"{identity['name']!r} ({identity['mesh_sha256'][:12]})")
+    diff = [f"{k} {found[k]!r}, not {header[k]!r}" if k != "config" else "another data config"
+            for k in DATASET_KEYS if found.get(k) != header[k]]
+    return f"holds a shard of another dataset ({'; '.join(diff)})" if diff else None
+
+
+def _refuse_other_dataset(path: Path, header: dict) -> None:
+    """A readable shard of another dataset is the user's data, not a broken file: refuse to replace it."""
+    why = _other_dataset(path, header)
+    if why:
+        raise InputError(path, f"{why}; write this dataset to another --out folder, or pass --overwrite to "
+                               "replace it")
 
 
 def write_dataset(out_dir, kind: str, cfg, *, n: int, seed: int, shards: list[int] | None = None,
-                  num_shards: int = 1, progress: bool = True, object_ref: str | None = None) -> list[Path]:
-    """Write the given shards (default: all) of a dataset of ``object_ref``, skipping valid existing ones."""
+                  num_shards: int = 1, progress: bool = True, object_ref: str | None = None,
+                  overwrite: bool = False) -> list[Path]:
+    """Write the given shards (default: all) of a dataset of ``object_ref``, skipping valid existing ones.
+
+    A folder that holds shards of another dataset (another kind, seed, ``n``,
+    number of shards, data config or object) is refused before anything is
+    written, with an ``InputError`` naming the first such file; ``overwrite``
+    deletes those files instead and writes this dataset.
+    """
     maker = SampleMaker(kind, cfg, seed, object_ref=object_ref)
+    out_dir = Path(out_dir)
+    header = dataset_header(kind, cfg, n=n, seed=seed, shard=0, num_shards=num_shards,
+                            object_identity=maker.object_identity)
+    existing = sorted(p for p in out_dir.iterdir() if _NAME.match(p.name)) if out_dir.is_dir() else []
+    for p in existing:
+        if overwrite:
+            if _other_dataset(p, header):
+                p.unlink()
+        else:
+            _refuse_other_dataset(p, header)
     out = []
     for k in (range(num_shards) if shards is None else shards):
         out.append(write_shard(out_dir, kind, cfg, n=n, seed=seed, shard=k, num_shards=num_shards,
-                               progress=progress, maker=maker)[0])
+                               progress=progress, maker=maker, overwrite=overwrite)[0])
     return out
 
 

@@ -5,10 +5,12 @@ epochs, MSE on the normalised delta. Every epoch ends with a validation pass,
 a row of ``log.csv``, a new ``loss.png``, ``last.pt`` (everything needed to
 continue: model, optimiser, scheduler, epoch, every RNG state) and, when the
 validation loss improves, ``best.pt`` and ``best.safetensors`` (the shippable
-weights). All files are written atomically. Running the same command again
-after a kill continues from ``last.pt`` exactly as if never stopped: the
-batch order of epoch ``e`` depends only on ``(seed, e)``, dropout draws come
-from the saved torch RNG state.
+weights). The ``.pt`` files hold no pickle (``rgbde.learn.checkpoint``:
+safetensors and JSON, checksummed); a pickled one is refused. All files are
+written atomically. Running the same command again after a kill continues
+from ``last.pt`` exactly as if never stopped: the batch order of epoch ``e``
+depends only on ``(seed, e)``, dropout draws come from the saved torch RNG
+state.
 
 Multi-process: launch with ``torchrun --nproc_per_node=P -m rgbde.learn.train ...``
 (or the ``rgbde train`` entry point under torchrun); each process takes every
@@ -42,6 +44,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.io.atomic import atomic_write_path
 from rgbde.learn import registry
+from rgbde.learn.checkpoint import load_checkpoint, save_checkpoint
 from rgbde.learn.augment import dihedral_batch, dihedral_choices, mirror_batch, mirror_flags
 from rgbde.learn.losses import LOSSES, per_sample_loss
 from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
@@ -281,11 +284,6 @@ def init_distributed() -> Dist:
 # ---------------------------------------------------------------- files
 
 
-def _save_torch(obj, path: Path) -> None:
-    import torch
-
-    with atomic_write_path(path) as tmp:
-        torch.save(obj, tmp)
 
 
 def _rng_path(out: Path, rank: int, epoch: int) -> Path:
@@ -536,7 +534,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         rng_path = _rng_path(out, dist_.rank, start_epoch)
         if dist_.world > 1 and not rng_path.is_file():
             raise InputError(rng_path, "missing: this rank's RNG state at the checkpoint's epoch")
-        _set_rng_state(torch.load(rng_path, weights_only=False) if dist_.world > 1 else state["rng"])
+        _set_rng_state(_load_rng_state(rng_path) if dist_.world > 1 else state["rng"])
     elif dist_.main:
         out.mkdir(parents=True, exist_ok=True)
         with atomic_write_path(out / "run.json") as tmp:
@@ -614,18 +612,18 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
         best = min(best, val_loss)
         epochs_run += 1
         if dist_.world > 1:  # per epoch, so a kill before last.pt is written leaves a matching pair
-            _save_torch(_rng_state(), _rng_path(out, dist_.rank, epoch + 1))
+            save_checkpoint(_rng_path(out, dist_.rank, epoch + 1), _rng_state())
             _rng_path(out, dist_.rank, epoch - 1).unlink(missing_ok=True)
         if dist_.main:
             meta = weights_mod.training_metadata(kind, data_cfg, model, source_stats=stats,
                                                  epoch=epoch + 1, val=row, object_identity=source.object)
             if improved:
-                _save_torch({"model": model.state_dict(), "epoch": epoch + 1, "val": row, "run": run_meta},
-                            out / "best.pt")
+                save_checkpoint(out / "best.pt",
+                                {"model": model.state_dict(), "epoch": epoch + 1, "val": row, "run": run_meta})
                 weights_mod.save_weights(out / "best.safetensors", model, meta)
-            _save_torch({"model": model.state_dict(), "optimiser": optimiser.state_dict(),
-                         "scheduler": scheduler.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
-                         "rows": rows, "rng": _rng_state(), "run": run_meta}, last)
+            save_checkpoint(last, {"model": model.state_dict(), "optimiser": optimiser.state_dict(),
+                                   "scheduler": scheduler.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
+                                   "rows": rows, "rng": _rng_state(), "run": run_meta})
             _write_log(out / "log.csv", rows)
             plot_losses(rows, out / "loss.png", f"{kind} net, {cfg.data_scale} config", cfg.loss)
             print(f"epoch {epoch + 1}: train {row['train_loss']:.5f}  val {val_loss:.5f}  "
@@ -648,19 +646,29 @@ def run_data_config(kind: str, cfg: TrainConfig):
 
 
 def _load_checkpoint(path: Path) -> dict:
-    """A run's ``last.pt``; a damaged one is an ``InputError`` that says how to go on (the run is not touched)."""
-    import pickle
-    import zipfile
-
+    """A run's ``last.pt`` (``rgbde.learn.checkpoint``: no pickle); a damaged, pickled or foreign one is an
+    ``InputError`` that says how to go on (the run is not touched)."""
     import torch
 
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, EOFError, RuntimeError, ValueError, OSError) as exc:
-        raise InputError(path, f"cannot be read as a training checkpoint ({type(exc).__name__}: {exc}); restore it, "
-                               "or move it away to start the run over") from None
+    state = load_checkpoint(path)
     if not isinstance(state, dict) or not {"run", "model"} <= set(state):
         raise InputError(path, "is not an rgbde training checkpoint (no run or model state)")
+    kinds = {"run": dict, "model": dict, "optimiser": dict, "scheduler": dict, "epoch": int,
+             "best_val_loss": float, "rows": list, "rng": dict}
+    bad = sorted(k for k, kind in kinds.items() if not isinstance(state.get(k), kind))
+    if bad or not isinstance(state["rng"].get("torch"), torch.Tensor):
+        raise InputError(path, f"is not a complete rgbde training checkpoint (entries {bad or ['rng']} missing or "
+                               "of the wrong type); move it away to start the run over")
+    return state
+
+
+def _load_rng_state(path: Path) -> dict:
+    """A rank's ``rng-rankR-epochE.pt`` (``rgbde.learn.checkpoint``)."""
+    import torch
+
+    state = load_checkpoint(path, what="RNG state file")
+    if not isinstance(state, dict) or not isinstance(state.get("torch"), torch.Tensor):
+        raise InputError(path, "is not an rgbde RNG state file (no torch generator state)")
     return state
 
 

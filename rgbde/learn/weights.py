@@ -11,6 +11,13 @@ training, and the epoch and validation errors of the checkpoint.
 
 ``load_weights`` rebuilds the network and refuses a file made for another
 input size (or kind) than the caller asks for, with an ``InputError``.
+
+Integrity: ``save_weights`` records ``tensors_sha256``, the SHA-256 of the
+tensors as stored (``rgbde.io.checksum.tensors_sha256``: names, dtypes, shapes,
+bytes), in the metadata; ``load_weights`` checks it, and refuses NaN or
+infinite values, so a damaged file is an ``InputError`` naming it, not a
+tracker that outputs NaN. Files written before the hash (no such key) load
+unchecked but for the finiteness test.
 """
 
 from __future__ import annotations
@@ -23,12 +30,16 @@ import numpy as np
 
 from rgbde.errors import InputError
 from rgbde.io.atomic import atomic_write_path
+from rgbde.io.checksum import tensors_sha256
 from rgbde.learn import registry
 
 FORMAT = "rgbde-weights-1"
 
 #: Metadata keys every reader relies on (the rest are optional or informative).
 REQUIRED_METADATA = ("kind", "input_size", "input_keys", "data_config")
+#: The largest ``input_size`` a weights file may name [px] (the paper's nets take 150 and 184; a net at 512
+#: has 0.2 G parameters): a damaged or crafted size is refused before a network is built for it.
+MAX_INPUT_SIZE = 512
 #: The shipped weights of the default object (``rgbde/weights/``).
 SHIPPED = {"event": "event.safetensors", "frame": "frame.safetensors"}
 
@@ -85,7 +96,8 @@ def training_metadata(kind: str, data_cfg, model, *, source_stats=None, epoch=No
 
 
 def save_weights(path: str | os.PathLike, model, meta: dict) -> Path:
-    """Write ``model``'s state (float16) and ``meta`` to a safetensors file (atomic)."""
+    """Write ``model``'s state (float16) and ``meta`` (with the tensors' ``tensors_sha256``) to a safetensors
+    file (atomic)."""
     import torch
     from safetensors.torch import save_file
 
@@ -95,10 +107,29 @@ def save_weights(path: str | os.PathLike, model, meta: dict) -> Path:
         if t.is_floating_point():
             t = t.to(torch.float16)
         tensors[name] = t.contiguous()
+    meta = {**meta, "tensors_sha256": tensors_sha256(tensors)}
     path = Path(path)
     with atomic_write_path(path) as tmp:
         save_file(tensors, str(tmp), metadata={"rgbde": json.dumps(meta, sort_keys=True, default=_json)})
     return path
+
+
+def checked_tensors(path: str | os.PathLike, meta: dict) -> dict:
+    """The tensors of a weights file, checked against ``meta``'s ``tensors_sha256`` and for NaN/inf."""
+    import torch
+    from safetensors.torch import load_file
+
+    try:
+        state = load_file(str(path))
+    except Exception as exc:  # safetensors raises its own error types for a bad header or payload
+        raise InputError(path, f"cannot read the weights' tensors: {exc}") from None
+    digest = meta.get("tensors_sha256")
+    if digest is not None and tensors_sha256(state) != digest:
+        raise InputError(path, "weights checksum mismatch: the tensors are not the ones saved (damaged file)")
+    for name, t in sorted(state.items()):
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise InputError(path, f"tensor {name} holds NaN or infinite values (damaged or diverged weights)")
+    return state
 
 
 def _json(o):
@@ -138,8 +169,13 @@ def read_metadata(path: str | os.PathLike) -> dict:
         raise InputError(path, f"its metadata names an unknown kind {doc['kind']!r}")
     if not isinstance(doc["data_config"], dict) or not isinstance(doc["input_keys"], list):
         raise InputError(path, "its metadata's data_config must be an object and input_keys a list")
-    if isinstance(doc["input_size"], bool) or not isinstance(doc["input_size"], int) or doc["input_size"] < 1:
-        raise InputError(path, f"its metadata's input_size must be a whole number >= 1, got {doc['input_size']!r}")
+    size = doc["input_size"]
+    if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_INPUT_SIZE:
+        raise InputError(path, f"its metadata's input_size must be a whole number in [1, {MAX_INPUT_SIZE}], got "
+                               f"{size!r}")
+    digest = doc.get("tensors_sha256")
+    if digest is not None and not (isinstance(digest, str) and len(digest) == 64):
+        raise InputError(path, f"its metadata's tensors_sha256 must be 64 hex digits, got {digest!r}")
     return doc
 
 
@@ -186,16 +222,19 @@ def load_weights(path: str | os.PathLike, *, kind: str | None = None, input_size
     (``rgbde.learn.test_time``; the predictor validation and the trackers run);
     False gives the bare net (training, batch-norm statistics, `rgbde test-time`).
     """
-    import torch
-    from safetensors.torch import load_file
-
     meta = checked_metadata(path, kind=kind, input_size=input_size)
-    model = registry.make_network(meta["kind"], meta["input_size"])
-    state = load_file(str(path))
+    state = checked_tensors(path, meta)
+    try:
+        model = registry.make_network(meta["kind"], meta["input_size"])
+    except ValueError as exc:  # InputError included: a size the net cannot take
+        raise InputError(path, f"its metadata's input_size {meta['input_size']} does not fit the {meta['kind']} "
+                               f"net ({exc})") from None
     expected = model.state_dict()
     missing = sorted(set(expected) - set(state))
-    if missing:
-        raise InputError(path, f"weights lack tensors {missing[:5]} for a {meta['kind']} net")
+    extra = sorted(set(state) - set(expected))
+    if missing or extra:
+        what = [f"lack tensors {missing[:5]}"] * bool(missing) + [f"hold unknown tensors {extra[:5]}"] * bool(extra)
+        raise InputError(path, f"weights {' and '.join(what)} for a {meta['kind']} net")
     for name, t in state.items():
         if name in expected and tuple(t.shape) != tuple(expected[name].shape):
             raise InputError(path, f"tensor {name} has shape {tuple(t.shape)}, the {meta['kind']} net at "
