@@ -78,6 +78,17 @@ class EventDataConfig:
     noise_in: str = "crop"  # "crop" (the paper) or "sensor"
     max_px_per_render: float = 0.5
     max_renders: int = 200
+    # Real-world effects (docs/training.md, "Training for real recordings"); all off by default,
+    # and off they draw nothing, so older configs give the same samples.
+    hand_prob: float = 0.0  # a 3D hand grasping the object, moving with it
+    distractor_prob: float = 0.0  # a textured surface passing behind the object
+    distractor_speed_m_s: tuple[float, float] = (0.5, 1.6)
+    flicker_prob: float = 0.0  # mains flicker over the whole crop
+    flicker_depth_max: float = 0.15
+    mismatch_std_max: float = 0.0  # per-pixel threshold mismatch, std ~ U(0, max)
+    hot_pixels: int = 0  # hot pixels over the full sensor (scaled to the crop)
+    hot_pixel_rate_hz: float = 300.0
+    refractory_us_max: int = 0  # refractory period ~ U(0, max)
 
     def __post_init__(self):
         if int(self.input_size) < 16:
@@ -88,6 +99,21 @@ class EventDataConfig:
             raise InputError("noise_in", f"expected 'crop' or 'sensor', got {self.noise_in!r}")
         if not self.background_distance_min_m >= self.distance_max_m + 0.15:
             raise InputError("background_distance_min_m", "background must lie well behind the object")
+        for name in ("hand_prob", "distractor_prob", "flicker_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise InputError(name, f"must be a probability in [0, 1], got {getattr(self, name)}")
+        for name in ("flicker_depth_max", "mismatch_std_max", "hot_pixel_rate_hz"):
+            if not getattr(self, name) >= 0:
+                raise InputError(name, f"must be >= 0, got {getattr(self, name)}")
+        if int(self.hot_pixels) < 0 or int(self.refractory_us_max) < 0:
+            raise InputError("hot_pixels/refractory_us_max", "must be >= 0")
+        object.__setattr__(self, "distractor_speed_m_s", tuple(float(v) for v in self.distractor_speed_m_s))
+
+    @property
+    def realistic(self) -> bool:
+        """Whether any real-world effect is on (their draws happen only then)."""
+        return bool(self.hand_prob or self.distractor_prob or self.flicker_prob or self.mismatch_std_max
+                    or self.hot_pixels or self.refractory_us_max)
 
 
 @dataclass(frozen=True)
@@ -200,6 +226,7 @@ def generate_event_sample(rng: np.random.Generator, cfg: EventDataConfig, ctx, *
     ambient = float(rng.uniform(cfg.ambient_min, cfg.ambient_max))
     du, dv = random_crop_offset(rng, cfg.crop_offset_sigma_px)
     sim_seed = int(rng.integers(2**31))
+    effects = _draw_effects(rng, cfg, ctx, change) if cfg.realistic else _SampleEffects()
 
     width_m = ctx.object_model.diameter_m if cfg.box_width_m is None else float(cfg.box_width_m)
     window = box_crop(cam, change.T_cam_obj, width_m).shifted(du, dv)
@@ -220,17 +247,21 @@ def generate_event_sample(rng: np.random.Generator, cfg: EventDataConfig, ctx, *
         probe = vertices[:: max(1, len(vertices) // 256)]
         times = motion_sample_times(poses, cam, probe, 0, cfg.window_us, max_px=cfg.max_px_per_render,
                                     max_steps=cfg.max_renders)
+        times = effects.render_times(times, cfg.window_us, cam)
         pose_at = poses(times)
 
         def frames():
-            for T in pose_at:
-                out = ctx.renderer.render(mesh, T, sub_cam, ambient_ratio=ambient, background=bg)
+            for t, T in zip(times, pose_at):
+                out = ctx.renderer.render(mesh, T, sub_cam, ambient_ratio=ambient, background=bg,
+                                          extras=effects.extras(T, int(t)))
                 yield luminance(out.rgb)
 
         renders = len(times)
-        sim = EventSimulator(sub_cam.width, sub_cam.height, c_pos=contrast, c_neg=contrast, seed=sim_seed)
+        sim = EventSimulator(sub_cam.width, sub_cam.height, c_pos=contrast, c_neg=contrast, seed=sim_seed,
+                             **effects.simulator_options())
+        frame_iter, sample_times = effects.flickered(frames(), times)
         # Last sample at t = window_us: shift by one so it lands in the last bin of [0, window).
-        sub = simulate_to_tensor(frames(), np.minimum(times, cfg.window_us - 1), sim, t0_us=0,
+        sub = simulate_to_tensor(frame_iter, np.minimum(sample_times, cfg.window_us - 1), sim, t0_us=0,
                                  window_us=cfg.window_us, bins=cfg.bins)
         if cfg.noise and cfg.noise_in == "sensor":
             noise = noise_events(0, cfg.window_us, cam.width, cam.height, rng, NoiseParams())
@@ -242,7 +273,7 @@ def generate_event_sample(rng: np.random.Generator, cfg: EventDataConfig, ctx, *
                          out=sub)
         tensor = crop_tensor(sub, CropWindow(window.left - x0, window.top - y0, window.side), S)
     if cfg.noise and cfg.noise_in == "crop":
-        params = dataclasses.replace(NoiseParams(), width=S, height=S)
+        params = dataclasses.replace(NoiseParams(), width=S, height=S, **effects.hot_pixel_params(S, cam))
         noise = noise_events(0, cfg.window_us, S, S, rng, params)
         spike_tensor(noise, S, S, t0_us=0, window_us=cfg.window_us, bins=cfg.bins, out=tensor)
     sample = {
@@ -259,5 +290,103 @@ def generate_event_sample(rng: np.random.Generator, cfg: EventDataConfig, ctx, *
             "renders": renders,
             "photo_index": background.photo_index,
         }
+        if cfg.realistic:
+            sample["info"].update(effects.info())
     return sample
+
+
+# ------------------------------------------------------------------ real-world effects
+
+
+@dataclass
+class _SampleEffects:
+    """One sample's draws of the real-world effects (none by default) and how they enter the simulation."""
+
+    hand: object = None  # rgbde.synth.hand.Hand, posed with the object
+    distractor: object = None  # rgbde.synth.distractor.Distractor in the event camera frame (times in us)
+    distractor_mesh: object = None
+    flicker: object = None  # rgbde.synth.lighting.Lighting
+    mismatch_std: float = 0.0
+    refractory_us: int = 0
+    hot_pixels: int = 0
+    hot_pixel_rate_hz: float = 0.0
+
+    def extras(self, T_cam_obj: np.ndarray, t_us: int) -> list:
+        out = [] if self.hand is None else self.hand.extras(T_cam_obj)
+        if self.distractor is not None:
+            out.append((self.distractor_mesh, self.distractor.pose_rgb(t_us * 1e-6)))
+        return out
+
+    def render_times(self, times: np.ndarray, window_us: int, camera) -> np.ndarray:
+        """Add render times so the passer-by moves at most one pixel between renders."""
+        if self.distractor is None:
+            return times
+        px = abs(self.distractor.speed_m_s) * camera.fx / self.distractor.depth_m * window_us * 1e-6
+        grid = np.rint(np.linspace(0, window_us, int(math.ceil(px)) + 1)).astype(np.int64)
+        return np.unique(np.concatenate([times, grid]))
+
+    def simulator_options(self) -> dict:
+        if not (self.flicker or self.mismatch_std or self.refractory_us):
+            return {}
+        # A running sensor's references sit at random phases (see rgbde.synth.sequence).
+        return {"sigma_mismatch": self.mismatch_std, "refractory_us": self.refractory_us,
+                "random_initial_reference": True}
+
+    def flickered(self, frames, times: np.ndarray):
+        """``(frames, times)`` with the flicker applied at 12 samples per period, between renders linearly."""
+        if self.flicker is None:
+            return frames, times
+        from rgbde.synth.real_scene import interpolated_luminance
+
+        spacing = self.flicker.sample_spacing_s() * 1e6
+        t0, t1 = int(times[0]), int(times[-1])
+        grid = np.rint(np.linspace(t0, t1, int(math.ceil((t1 - t0) / spacing)) + 1)).astype(np.int64)
+        samples = np.unique(np.concatenate([times, grid]))
+        lum = dict(zip((int(t) for t in times), frames))
+        out = [interpolated_luminance(lum, times, int(t)) * np.float32(self.flicker.gain(t * 1e-6))
+               for t in samples]
+        return out, samples
+
+    def hot_pixel_params(self, size: int, camera) -> dict:
+        if not self.hot_pixels:
+            return {}
+        n = int(round(self.hot_pixels * size * size / (camera.width * camera.height)))
+        return {"hot_pixels": n, "hot_pixel_rate_hz": self.hot_pixel_rate_hz}
+
+    def info(self) -> dict:
+        return {"hand": float(self.hand is not None), "distractor": float(self.distractor is not None),
+                "flicker": 0.0 if self.flicker is None else float(self.flicker.flicker_depth),
+                "mismatch": self.mismatch_std}
+
+
+def _draw_effects(rng: np.random.Generator, cfg: EventDataConfig, ctx, change: PoseChange) -> _SampleEffects:
+    """The effects of one sample (fixed draw order; only called when ``cfg.realistic``)."""
+    from rgbde.synth.distractor import Distractor, rectangle_mesh
+    from rgbde.synth.hand import Hand, draw_grasp
+    from rgbde.synth.lighting import Lighting
+
+    fx = _SampleEffects()
+    u = rng.uniform(size=3)
+    if u[0] < cfg.hand_prob:
+        fx.hand = Hand(draw_grasp(rng, change.T_cam_obj, 0.5 * ctx.object_model.diameter_m))
+    if u[1] < cfg.distractor_prob:
+        depth = float(rng.uniform(change.distance_m + 0.15, cfg.background_distance_min_m - 0.05))
+        speed = float(rng.uniform(*cfg.distractor_speed_m_s)) * (1.0 if rng.uniform() < 0.5 else -1.0)
+        width = float(rng.uniform(0.15, 0.5))
+        # Its edge crosses the object's line of sight during the window.
+        x_mid = float(rng.uniform(-0.5, 0.5)) * width
+        t_mid = 0.5 * cfg.window_us * 1e-6
+        photo = ctx.photos[int(rng.integers(len(ctx.photos)))]
+        fx.distractor = Distractor(t_mid, x_mid, speed, float(rng.uniform(-0.1, 0.1)), depth, width, 1.7)
+        fx.distractor_mesh = rectangle_mesh(width, 1.7, photo)
+    if u[2] < cfg.flicker_prob:
+        fx.flicker = Lighting(flicker_hz=float(rng.choice([100.0, 120.0])),
+                              flicker_depth=float(rng.uniform(0.0, cfg.flicker_depth_max)),
+                              flicker_phase=float(rng.uniform(0.0, 2 * math.pi)))
+    if cfg.mismatch_std_max > 0:
+        fx.mismatch_std = float(rng.uniform(0.0, cfg.mismatch_std_max))
+    if cfg.refractory_us_max > 0:
+        fx.refractory_us = int(rng.integers(0, int(cfg.refractory_us_max) + 1))
+    fx.hot_pixels, fx.hot_pixel_rate_hz = int(cfg.hot_pixels), float(cfg.hot_pixel_rate_hz)
+    return fx
 

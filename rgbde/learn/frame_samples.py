@@ -94,6 +94,19 @@ class FrameDataConfig:
             (Kinect's missing pixels at depth edges).
         channel_hide_prob: probability of hiding B's colour (set to 0) or its
             depth (set missing), each half the time (Garon: 0.25).
+        hand3d_prob: probability of a 3D hand (``rgbde.synth.hand``) grasping the
+            object in B, rendered with it in colour and depth (it then replaces
+            the 2D occluder). The real-world effects below are off by default and
+            draw nothing then, so older configs give the same samples.
+        rolling_shutter_prob, readout_s, frame_interval_s: B's rows seen at their
+            own times over a ``readout_s`` readout, the delta taken as the motion
+            over ``frame_interval_s`` (the tracker's frame period) continued at
+            constant velocity.
+        depth_offset_max_s: B's depth rendered ``U(-max, max)`` seconds off the
+            colour's time (the depth camera's own timing).
+        depth_artifacts_prob: probability of the depth camera's parallax holes,
+            flying pixels, dark and grazing dropouts (``rgbde.synth.depth_artifacts``)
+            in B, before the augmentations above.
     """
 
     input_size: int = 184
@@ -117,6 +130,12 @@ class FrameDataConfig:
     depth_downsample_max: float = 2.5
     edge_dropout_prob: float = 0.5
     channel_hide_prob: float = 0.25
+    hand3d_prob: float = 0.0
+    rolling_shutter_prob: float = 0.0
+    readout_s: float = 0.02
+    frame_interval_s: float = 1.0 / 30.0
+    depth_offset_max_s: float = 0.0
+    depth_artifacts_prob: float = 0.0
 
     def __post_init__(self):
         if int(self.input_size) < 32:
@@ -127,8 +146,21 @@ class FrameDataConfig:
         if not 0 < lo <= hi:
             raise InputError("radius_range_m", f"need 0 < min <= max, got {self.radius_range_m}")
         object.__setattr__(self, "input_size", int(self.input_size))
+        for name in ("hand3d_prob", "rolling_shutter_prob", "depth_artifacts_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise InputError(name, f"must be a probability in [0, 1], got {getattr(self, name)}")
+        if not (self.readout_s >= 0 and self.frame_interval_s > 0 and self.depth_offset_max_s >= 0):
+            raise InputError("readout_s/frame_interval_s/depth_offset_max_s", "need readout >= 0, interval > 0, "
+                             "offset >= 0")
         for name in ("radius_range_m", "background_gap_m", "ambient_range"):
             object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
+
+
+    @property
+    def realistic(self) -> bool:
+        """Whether any real-world effect is on (their draws happen only then)."""
+        return bool(self.hand3d_prob or self.rolling_shutter_prob or self.depth_offset_max_s
+                    or self.depth_artifacts_prob)
 
 
 # ------------------------------------------------------------------ pose sampling
@@ -304,11 +336,12 @@ def _random_light(rng: np.random.Generator, cfg: FrameDataConfig) -> np.ndarray:
 
 
 def render_observation(rng: np.random.Generator, cfg: FrameDataConfig, ctx, camera, T_prior: np.ndarray,
-                       T_next: np.ndarray, window: CropWindow):
+                       T_next: np.ndarray, window: CropWindow, effects: "_PairEffects | None" = None):
     """Image B before degradation: the object at ``T_next`` over a photo, random light.
 
     Rendered through the prior's ``window`` at ``cfg.input_size``. Returns a
-    ``RenderResult`` (rgb uint8, depth [m], mask of the object).
+    ``RenderResult`` (rgb uint8, depth [m], mask of the object). ``effects``
+    adds the real-world effects drawn for this pair.
     """
     size = cfg.input_size
     z_back = float(T_prior[2, 3]) + 0.5 * ctx.object_model.diameter_m + cfg.trans_range_m
@@ -316,8 +349,84 @@ def render_observation(rng: np.random.Generator, cfg: FrameDataConfig, ctx, came
     background = _background(rng, ctx, size, distance)
     light = _random_light(rng, cfg)
     ambient = rng.uniform(*cfg.ambient_range)
-    return ctx.renderer.render_crop(ctx.mesh, T_next, camera, window, size, light_dir=light,
-                                    ambient_ratio=float(ambient), background=background)
+
+    def render(T, extras=()):
+        return ctx.renderer.render_crop(ctx.mesh, T, camera, window, size, light_dir=light,
+                                        ambient_ratio=float(ambient), background=background, extras=extras)
+
+    if effects is None:
+        return render(T_next)
+    return effects.observe(render, cfg, camera, window)
+
+
+@dataclass
+class _PairEffects:
+    """One pair's draws of the real-world effects and how B is rendered with them."""
+
+    T_prior: np.ndarray
+    t_d: np.ndarray
+    rotvec_d: np.ndarray
+    hand: object = None  # rgbde.synth.hand.Hand
+    readout_s: float = 0.0  # 0: global shutter
+    depth_offset_s: float = 0.0
+    artifacts: object = None  # rgbde.synth.depth_artifacts.DepthArtifacts
+    rng: np.random.Generator | None = None
+
+    def pose_at(self, s: float) -> np.ndarray:
+        """The pose at fraction ``s`` of the delta (1 = ``T_next``; beyond 1: the motion continued)."""
+        return apply_delta(self.T_prior, s * self.t_d, s * self.rotvec_d)
+
+    def extras(self, T: np.ndarray) -> list:
+        return [] if self.hand is None else self.hand.extras(T)
+
+    def observe(self, render, cfg: FrameDataConfig, camera, window: CropWindow):
+        from rgbde.render.renderer import RenderResult
+        from rgbde.synth.depth_artifacts import T_depth_rgb, apply_depth_artifacts
+        from rgbde.synth.sequence import luminance
+
+        T_next = self.pose_at(1.0)
+        main = render(T_next, self.extras(T_next))
+        rgb, depth = main.rgb, main.depth
+        size = cfg.input_size
+        if self.readout_s > 0:
+            rgb = rgb.copy()
+            edges = np.rint(np.linspace(0, size, 5)).astype(int)  # four bands over the crop
+            for a, b in zip(edges[:-1], edges[1:]):
+                row = window.top + 0.5 * (a + b) * window.side / size  # image row of the band's middle
+                dt = ((row + 0.5) / camera.height - 0.5) * self.readout_s
+                T = self.pose_at(1.0 + dt / cfg.frame_interval_s)
+                rgb[a:b] = render(T, self.extras(T)).rgb[a:b]
+        s_depth = 1.0 + self.depth_offset_s / cfg.frame_interval_s
+        T_depth = T_next
+        if self.depth_offset_s != 0:
+            T_depth = self.pose_at(s_depth)
+            depth = render(T_depth, self.extras(T_depth)).depth
+        if self.artifacts is not None:
+            T_dep = T_depth_rgb(self.artifacts)
+            seen = render(T_dep @ T_depth, [(m, T_dep @ T) for m, T in self.extras(T_depth)]).depth
+            depth = apply_depth_artifacts(depth, depth, luminance(rgb), window.camera(camera, size), self.rng,
+                                          self.artifacts, depth_seen=seen)
+        return RenderResult(rgb=rgb, depth=depth, mask=main.mask)
+
+
+def _draw_pair_effects(rng: np.random.Generator, cfg: FrameDataConfig, ctx, T_prior, t_d, rotvec_d,
+                       T_next) -> _PairEffects:
+    """The effects of one pair (fixed draw order; only called when ``cfg.realistic``)."""
+    from rgbde.synth.depth_artifacts import DepthArtifacts
+    from rgbde.synth.hand import Hand, draw_grasp
+
+    fx = _PairEffects(T_prior, np.asarray(t_d, float), np.asarray(rotvec_d, float), rng=rng)
+    u = rng.uniform(size=3)
+    if u[0] < cfg.hand3d_prob:
+        fx.hand = Hand(draw_grasp(rng, T_next, 0.5 * ctx.object_model.diameter_m))
+    if u[1] < cfg.rolling_shutter_prob:
+        fx.readout_s = cfg.readout_s
+    fx.depth_offset_s = float(rng.uniform(-cfg.depth_offset_max_s, cfg.depth_offset_max_s))  # 0 when max is 0
+    if u[2] < cfg.depth_artifacts_prob:
+        fx.artifacts = DepthArtifacts(parallax=True, flying_prob=float(rng.uniform(0.0, 0.5)),
+                                      dark_level=float(rng.uniform(0.0, 0.1)),
+                                      grazing_deg=float(rng.uniform(70.0, 85.0)))
+    return fx
 
 
 def _hand_occluder(rng: np.random.Generator, size: int, z_front_m: float):
@@ -357,12 +466,13 @@ def _hand_occluder(rng: np.random.Generator, size: int, z_front_m: float):
 
 
 def degrade_observation(rng: np.random.Generator, cfg: FrameDataConfig, rgb: np.ndarray, depth_m: np.ndarray,
-                        z_obj_m: float, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+                        z_obj_m: float, radius_m: float, *, occluder: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Garon's augmentations of B, applied in the crop.
 
     Args:
         rgb: (S, S, 3) uint8; depth_m: (S, S) [m], 0 = missing (not modified).
         z_obj_m: depth of the object origin [m]; radius_m: half its width [m].
+        occluder: False leaves out the 2D hand-like occluder and its draws (B has a 3D hand).
 
     Returns ``(rgb (S, S, 3) float32 in [0, 1], depth (S, S) float32 [m], 0 = missing)``.
     """
@@ -373,7 +483,7 @@ def degrade_observation(rng: np.random.Generator, cfg: FrameDataConfig, rgb: np.
     depth = np.array(depth_m, dtype=np.float32, copy=True)
 
     # Hand-like occluder in front of the object.
-    if rng.uniform() < cfg.occluder_prob:
+    if occluder and rng.uniform() < cfg.occluder_prob:
         z_front = z_obj_m - radius_m - rng.uniform(0.0, 0.25)
         z_front = max(z_front, 0.1)
         occ, occ_rgb, occ_depth = _hand_occluder(rng, size, z_front)
@@ -472,10 +582,12 @@ def make_frame_pair(rng: np.random.Generator, cfg: FrameDataConfig, ctx, *, T_pr
     window = prior_window(camera, T_prior, ctx)
     z_ref = float(T_prior[2, 3])
     ren = render_input(ctx, camera, T_prior, cfg.input_size, window)
-    obs = render_observation(rng, cfg, ctx, camera, T_prior, T_next, window)
+    effects = _draw_pair_effects(rng, cfg, ctx, T_prior, t_d, rotvec_d, T_next) if cfg.realistic else None
+    obs = render_observation(rng, cfg, ctx, camera, T_prior, T_next, window, effects)
     if degrade:
         colour, depth = degrade_observation(rng, cfg, obs.rgb, obs.depth, float(T_next[2, 3]),
-                                            0.5 * ctx.object_model.diameter_m)
+                                            0.5 * ctx.object_model.diameter_m,
+                                            occluder=effects is None or effects.hand is None)
     else:
         colour, depth = obs.rgb, obs.depth
     # The label is the delta as delta_between recovers it (rotation vector with

@@ -94,10 +94,22 @@ KINDS: dict[str, KindSpec] = {
 #: Data-configuration overrides per kind and scale (fields of the kind's config class).
 #: ``paper`` is the published setting; ``cpu`` is what trains here in about an hour
 #: (docs/training.md says why).
+#: The real-world effects each kind's samples get for hand-held recordings (docs/training.md,
+#: "Training for real recordings"): the presets ``cpu-real`` / ``paper-real`` and
+#: ``rgbde validate --realism real``.
+REALISM_OVERRIDES: dict[str, dict] = {
+    "event": {"hand_prob": 0.5, "distractor_prob": 0.25, "flicker_prob": 0.25, "flicker_depth_max": 0.15,
+              "mismatch_std_max": 0.04, "hot_pixels": 20, "refractory_us_max": 200},
+    "frame": {"hand3d_prob": 0.5, "rolling_shutter_prob": 0.5, "readout_s": 0.02, "depth_offset_max_s": 0.004,
+              "depth_artifacts_prob": 0.5},
+}
 DATA_PRESETS: dict[str, dict[str, dict]] = {
     "event": {"paper": {"input_size": 150}, "cpu": {"input_size": 100}},
     "frame": {"paper": {"input_size": 184}, "cpu": {"input_size": 96}},
 }
+for _kind, _presets in DATA_PRESETS.items():
+    for _scale in ("paper", "cpu"):
+        _presets[f"{_scale}-real"] = {**_presets[_scale], **REALISM_OVERRIDES[_kind]}
 
 
 def kind_spec(kind: str) -> KindSpec:

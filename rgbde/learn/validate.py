@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rgbde.errors import InputError
 from rgbde.learn import registry
 
 
@@ -83,7 +84,7 @@ def breakdown_plot_path(plot: str | os.PathLike) -> Path:
 
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
              batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None,
-             breakdown: bool = False, object_ref: str | None = None) -> dict:
+             breakdown: bool = False, object_ref: str | None = None, realism: str = "clean") -> dict:
     """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
 
     The samples show ``object_ref`` (``rgbde.assets.load_object``; default: the
@@ -99,6 +100,9 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     ``translation_mm`` and ``rotation_deg`` (true magnitudes) and the kind's
     ``info_factors``. The samples are the same with or without it. With
     ``plot`` as well, ``<plot stem>_breakdown.png`` draws the breakdown.
+    ``realism="real"`` draws the samples with the real-world effects of
+    ``registry.REALISM_OVERRIDES`` on top of the weights' data config (the
+    held-out check for hand-held recordings); ``"clean"`` uses the stored config.
     """
     import torch
     from tqdm import tqdm
@@ -110,7 +114,12 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     spec = registry.kind_spec(kind)
     path = shipped_path(kind) if weights is None else weights
     model, meta = load_weights(path, kind=kind)
-    cfg = registry.config_from_dict(spec.load("config_class"), meta["data_config"], where=f"{path} data_config")
+    if realism not in ("clean", "real"):
+        raise InputError("--realism", f"expected clean or real, got {realism!r}")
+    stored = dict(meta["data_config"])
+    if realism == "real":
+        stored.update(registry.REALISM_OVERRIDES[kind])
+    cfg = registry.config_from_dict(spec.load("config_class"), stored, where=f"{path} data_config")
     maker = SampleMaker(kind, cfg, seed, object_ref=object_ref)
     check_object(meta, maker.ctx.object_model, path)
     preds, labels, infos = [], [], []
@@ -143,6 +152,7 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
                            title=f"{kind} net on {len(label)} fresh samples (seed {seed})")
     result = {
         "kind": kind,
+        "realism": realism,
         "weights": str(path),
         "test_time": meta.get("test_time", "none"),
         "object": maker.ctx.object_model.name,

@@ -101,8 +101,21 @@ def _finger_points(base: np.ndarray, lengths, curl_deg) -> list[np.ndarray]:
 
 
 def hand_mesh(skin_rgb, curl_deg=(35.0, 45.0, 30.0)) -> Mesh:
-    """Palm and fingers in the hand frame (origin at the palm's centre), vertex-coloured."""
+    """Palm and fingers in the hand frame (origin at the palm's centre), vertex-coloured.
+
+    The geometry is cached per curl (rounded to whole degrees): training data
+    draws a hand per sample and only the colour changes cheaply.
+    """
+    vertices, faces, normals = _hand_geometry(tuple(int(round(c)) for c in curl_deg))
+    colors = np.broadcast_to(np.asarray(skin_rgb, np.float32), vertices.shape).copy()
+    return make_mesh(vertices, faces, normals=normals, colors=colors)
+
+
+@functools.lru_cache(maxsize=256)
+def _hand_geometry(curl_deg: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     import trimesh
+
+    from rgbde.render.mesh import smooth_normals
 
     parts = []
     palm = trimesh.creation.icosphere(subdivisions=3)
@@ -123,9 +136,11 @@ def hand_mesh(skin_rgb, curl_deg=(35.0, 45.0, 30.0)) -> Mesh:
         vertices.append(v)
         faces.append(f + offset)
         offset += len(v)
-    v = np.concatenate(vertices)
-    colors = np.broadcast_to(np.asarray(skin_rgb, np.float32), v.shape).copy()
-    return make_mesh(v, np.concatenate(faces), colors=colors)
+    v, f = np.concatenate(vertices), np.concatenate(faces)
+    out = (v, f, smooth_normals(v, f))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 @functools.lru_cache(maxsize=4)
