@@ -64,18 +64,20 @@ def test_rejects_a_correction_that_worsens_the_fit(scene):
 
 
 def test_bounded_correction(scene):
-    """ICP recovers a 12 mm offset exactly, but a correction beyond the bound (10 mm / 5 deg) is refused."""
+    """ICP recovers a 12 mm offset and a 7 deg turn exactly; a correction beyond the bound is refused."""
     _, _, _, T_gt, frame = scene
+    tight = Acceptance(max_translation_m=0.01, max_rotation_deg=5.0)
     start = apply_delta(T_gt, np.array([0.012, 0.0, 0.0]), np.zeros(3))
-    T, accepted, stats = refine(scene, frame.depth, start, Acceptance())
+    T, accepted, stats = refine(scene, frame.depth, start, tight)
     assert not accepted and stats.reason == "too large" and stats.correction_m > 0.0115
     np.testing.assert_array_equal(T, start)
-    T, accepted, _ = refine(scene, frame.depth, start, Acceptance(max_translation_m=0.015))
+    T, accepted, _ = refine(scene, frame.depth, start, Acceptance())  # the default bound: 2 cm / 15 deg
     assert accepted and translation_error_m(T, T_gt) < 0.001
     turned = apply_delta(T_gt, np.zeros(3), np.deg2rad(7.0) * np.array([0.0, 0.0, 1.0]))
-    T, accepted, stats = refine(scene, frame.depth, turned, Acceptance())
+    T, accepted, stats = refine(scene, frame.depth, turned, tight)
     assert not accepted and stats.reason == "too large" and stats.correction_deg > 5.0
-    T, accepted, _ = refine(scene, frame.depth, turned, Acceptance(max_rotation_deg=10.0))
+    np.testing.assert_array_equal(T, turned)
+    T, accepted, _ = refine(scene, frame.depth, turned, Acceptance())
     assert accepted and rotation_error_deg(T, T_gt) < 0.5
 
 

@@ -81,17 +81,17 @@ class Acceptance:
     ``max_ratio_drop`` and the residual rises by at most
     ``max_residual_rise_m``.
 
-    The defaults (docs/tracking.md, "ICP after the nets"): the learned
-    trackers land within 1.1-1.5 mm / 1.5-1.7 deg of the truth on average, so
-    a correction of more than 1 cm / 5 deg means ICP went somewhere else; a
-    5 mm inlier distance is the 4 mm voxel's spacing plus the depth noise;
-    a correct 4 deg correction on clean depth still drops the inlier ratio by
-    0.3 points (silhouette points change sides), an occluder pulling ICP
-    away by 9, hence a 2-point allowance.
+    The defaults (docs/tracking.md, "ICP after the nets"): a correction of at
+    most 2 cm / 15 deg leaves a pose within the learned trackers' typical
+    1-2 mm / 1-2 deg of the truth inside the failure thresholds (3 cm /
+    20 deg) even when the correction is wrong; a 5 mm inlier distance is the
+    4 mm voxel's spacing plus the depth noise; a correct 4 deg correction on
+    clean depth still drops the inlier ratio by 0.3 points (silhouette points
+    change sides), an occluder pulling ICP away by 9: a 2-point allowance.
     """
 
-    max_translation_m: float = 0.01
-    max_rotation_deg: float = 5.0
+    max_translation_m: float = 0.02
+    max_rotation_deg: float = 15.0
     inlier_m: float = 0.005
     max_ratio_drop: float = 0.02
     max_residual_rise_m: float = 0.0
