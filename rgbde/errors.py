@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import tokenize
 import zipfile
+import zlib
 
 
-#: What ``np.load`` raises for a damaged, truncated or empty .npy / .npz file. ``InputError`` is a
-#: ``ValueError`` too: re-raise it before catching these.
-NUMPY_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile)
+#: What ``np.load`` raises for a damaged, truncated or empty .npy / .npz file (a damaged .npy
+#: header is parsed as a Python literal: SyntaxError, TokenError; a damaged .npz member fails to
+#: inflate: zlib.error). ``InputError`` is a ``ValueError`` too: re-raise it before catching these.
+NUMPY_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, SyntaxError,
+                     tokenize.TokenError)
 
 
 def exception_text(exc: BaseException) -> str:

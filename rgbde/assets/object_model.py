@@ -147,7 +147,7 @@ def _from_folder(folder: Path, *, ref: str, name: str | None, check_diameter: bo
     info_path = folder / DESCRIPTION
     try:
         info = json.loads(info_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(info_path, f"cannot read the object description: {exc}") from None
     if not isinstance(info, dict):
         raise InputError(info_path, "object description is not a JSON object")
@@ -162,9 +162,7 @@ def _from_folder(folder: Path, *, ref: str, name: str | None, check_diameter: bo
         raise InputError(info_path, f"bad geometry fields: {exc}") from None
     if offset.shape != (3,) or len(extents) != 3 or not (scale > 0 and diameter > 0):
         raise InputError(info_path, "need scale > 0, diameter_m > 0, a 3-vector offset and three extents")
-    mesh_path = folder / str(info["mesh"])
-    if not mesh_path.is_file():
-        raise InputError(info_path, f"its mesh {info['mesh']!r} is not in {folder}")
+    mesh_path = mesh_in_folder(info["mesh"], folder, info_path)
     mesh = load_mesh(mesh_path, scale=scale, offset=offset)
     if check_diameter and abs(mesh.diameter - diameter) > 1e-4 * diameter:
         raise InputError(info_path, f"the mesh's diameter is {mesh.diameter:.6f} m, the description says "
@@ -172,6 +170,33 @@ def _from_folder(folder: Path, *, ref: str, name: str | None, check_diameter: bo
                                     "written; run `rgbde object init` on it again")
     return ObjectModel(name=str(name if name is not None else info["name"]), mesh=mesh, diameter_m=diameter,
                        extents_m=extents, ref=ref)
+
+
+def mesh_in_folder(mesh, folder: Path, where: Path) -> Path:
+    """The mesh file ``object.json`` names, which must lie inside the object's ``folder``.
+
+    ``mesh`` is a path relative to the folder. An absolute path, a ``..`` step
+    or a symbolic link that leads out of the folder is refused, so that an
+    ``object.json`` cannot make rgbde read (and render into its outputs) a
+    file elsewhere.
+    """
+    if not isinstance(mesh, str) or not mesh.strip():
+        raise InputError(where, f"mesh must be a file name relative to {folder}, got {mesh!r}")
+    rel = Path(mesh)
+    if rel.is_absolute() or rel.drive:
+        raise InputError(where, f"mesh {mesh!r} is an absolute path; it must name a file inside {folder}")
+    if ".." in rel.parts:
+        raise InputError(where, f"mesh {mesh!r} steps out of the object's folder with '..'; it must name a "
+                                f"file inside {folder}")
+    try:
+        root, path = folder.resolve(), (folder / rel).resolve()
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop (Python < 3.13)
+        raise InputError(where, f"mesh {mesh!r} cannot be resolved: {exc}") from None
+    if not path.is_relative_to(root):
+        raise InputError(where, f"mesh {mesh!r} is a link to {path}, outside the object's folder {folder}")
+    if not path.is_file():
+        raise InputError(where, f"its mesh {mesh!r} is not in {folder}")
+    return path
 
 
 def normalisation(path, diameter_m: float) -> dict:

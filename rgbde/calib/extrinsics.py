@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rgbde.calib.intrinsics import MIN_VIEWS
 from rgbde.calib.pnp import board_pose, residuals_px, rms_px
 from rgbde.calib.targets import Chessboard, Observation, Target
 from rgbde.errors import InputError
@@ -141,12 +142,27 @@ def _consensus(estimates: list[tuple[str, str, np.ndarray]]) -> tuple[np.ndarray
     return average_pose([s[2] for s in support.values()]), {v: s[0] for v, s in support.items()}
 
 
+def _check_kept_views(c: str, k: str, shared: list, agreeing: dict, n_views: int, *, min_shared_views: int,
+                      min_views: int) -> None:
+    """Refuse to place camera ``c`` from too few consistent views (see ``calibrate_rig``)."""
+    where = f"{c} images"
+    if len(agreeing) < min_shared_views:
+        raise InputError(where, f"only {len(agreeing)} of the {len(shared)} views shared with camera {k} give a "
+                                f"board pose consistent with {k}'s (need {min_shared_views}): are these images of "
+                                f"the same captures as {k}'s, paired by the right file numbers?")
+    kept = n_views - (len(shared) - len(agreeing))
+    if kept < min_views:
+        raise InputError(where, f"keeps {kept} views after leaving out {len(shared) - len(agreeing)} of the "
+                                f"{len(shared)} shared with camera {k} as inconsistent (need at least {min_views}): "
+                                "are these images of the same captures, paired by the right file numbers?")
+
+
 # ------------------------------------------------------------------- the rig
 
 
 def calibrate_rig(observations: dict, cameras: dict, *, reference: str, target: Target | None = None,
                   refine_intrinsics: bool = True, loss: str = "soft_l1", f_scale_px: float = 1.0,
-                  min_shared_views: int = 2) -> RigResult:
+                  min_shared_views: int = 2, min_views: int = MIN_VIEWS) -> RigResult:
     """Extrinsics of all cameras from views of one board seen by several at once.
 
     ``observations[cam][view]``: the ``Observation`` of ``view`` (any hashable
@@ -157,6 +173,12 @@ def calibrate_rig(observations: dict, cameras: dict, *, reference: str, target: 
     which is detected and undone), then all extrinsics, board poses and (with
     ``refine_intrinsics``) intrinsics are refined together by
     ``scipy.optimize.least_squares`` with a robust ``loss`` (scale ``f_scale_px``).
+
+    Raises:
+        InputError: a camera shares fewer than ``min_shared_views`` views with
+            the placed cameras whose board poses agree (counted after the
+            inconsistent ones are left out: a wrong image folder or a wrong
+            pairing), or keeps fewer than ``min_views`` views in all.
     """
     from scipy.optimize import least_squares
 
@@ -194,6 +216,7 @@ def calibrate_rig(observations: dict, cameras: dict, *, reference: str, target: 
                 T_c_board = T_cb[c][v] if lab == "as detected" else board_pose(cameras[c], o)
                 estimates.append((v, lab, compose(T_c_board, compose(invert(T_cb[k][v]), T_cam_ref[k]))))
         T_c_ref, labels = _consensus(estimates)
+        _check_kept_views(c, k, shared, labels, len(obs[c]), min_shared_views=min_shared_views, min_views=min_views)
         for v in shared:
             if v not in labels:
                 excluded.append(f"{c}/{v}")

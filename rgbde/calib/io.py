@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,8 @@ import numpy as np
 from rgbde.errors import NUMPY_READ_ERRORS, InputError, exception_text
 from rgbde.geometry import CameraModel, m_from_mm
 from rgbde.io.atomic import atomic_write_path
+from rgbde.io.paper_layout import as_timestamps_us, events_from_columns, events_from_paper, file_start, numpy_file_kind
+from rgbde.io.sequence import pose_from_json
 
 
 def _jsonable(x):
@@ -63,8 +66,8 @@ def load_json(path: str | os.PathLike) -> dict:
         raise InputError(path, "no such file")
     try:
         data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"not valid JSON ({exc})") from None
+    except (OSError, RecursionError, json.JSONDecodeError, UnicodeDecodeError) as exc:  # RecursionError: nesting
+        raise InputError(path, f"not valid JSON ({exception_text(exc)})") from None
     if not isinstance(data, dict):
         raise InputError(path, "expected a JSON object")
     return data
@@ -73,6 +76,17 @@ def load_json(path: str | os.PathLike) -> dict:
 def camera_from_json(data: dict, *, where: str = "camera") -> CameraModel:
     """A ``CameraModel`` from our intrinsics JSON (``model, width, height, fx, fy, cx, cy, dist``),
     from a ``camera`` entry (``CameraModel.to_dict``), or from a rig file's camera entry."""
+    if not isinstance(data, dict):
+        raise InputError(where, f"a camera description must be a JSON object, got {type(data).__name__}")
+    try:
+        return _camera_from_json(data, where)
+    except InputError:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:  # a value of the wrong kind: a list for a number, ...
+        raise InputError(where, f"bad camera description: {exception_text(exc)}") from None
+
+
+def _camera_from_json(data: dict, where: str) -> CameraModel:
     if "camera" in data and isinstance(data["camera"], dict):
         return CameraModel.from_dict(data["camera"], where=where)
     if "distortion" in data and "coeffs" in data:
@@ -109,12 +123,17 @@ def load_camera(path: str | os.PathLike, *, name: str | None = None) -> CameraMo
 def load_rig(path: str | os.PathLike) -> tuple[dict, dict, str]:
     """(cameras {name: CameraModel}, T_cam_ref {name: (4, 4)}, reference) of a rig/stereo JSON."""
     data = load_json(path)
-    try:
-        ref = data["reference"]
-        cams = {n: camera_from_json(c, where=f"{path}: {n}") for n, c in data["cameras"].items()}
-        T = {n: np.asarray(c["T_cam_ref"], dtype=np.float64) for n, c in data["cameras"].items()}
-    except (KeyError, TypeError) as exc:
-        raise InputError(path, f"not a rig file (missing {exc})") from None
+    ref, entries = data.get("reference"), data.get("cameras")
+    if not isinstance(ref, str) or not isinstance(entries, dict):
+        raise InputError(path, "not a rig file (needs 'reference', the name of a camera, and 'cameras', an object)")
+    cams, T = {}, {}
+    for n, c in entries.items():
+        if not isinstance(c, dict) or "T_cam_ref" not in c:
+            raise InputError(path, f"not a rig file: cameras.{n} must be an object with T_cam_ref")
+        cams[n] = camera_from_json(c, where=f"{path}: {n}")
+        T[n] = pose_from_json(c["T_cam_ref"], str(path), f"cameras.{n}.T_cam_ref")
+    if ref not in cams:
+        raise InputError(path, f"reference {ref!r} is not one of its cameras {sorted(cams)}")
     return cams, T, ref
 
 
@@ -181,20 +200,12 @@ def read_opencv_yaml_camera(path: str | os.PathLike, *, name: str | None = None)
 def read_depth_map(path: str | os.PathLike) -> np.ndarray:
     """Depth map (H, W) float32 [m]: 16-bit PNG/TIFF in millimetres (the Kinect's),
     ``.npy`` float in metres (or integer in millimetres); 0 = no measurement."""
-    import cv2
+    from rgbde.calib.targets import read_image
 
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
-    if path.suffix.lower() == ".npy":
-        try:
-            d = np.load(path, allow_pickle=False)
-        except NUMPY_READ_ERRORS as exc:
-            raise InputError(path, f"cannot be read as a .npy array ({exception_text(exc)})") from None
-    else:
-        d = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if d is None:
-            raise InputError(path, "cannot be read as an image")
+    d = load_numpy(path, "cannot be read as a depth map") if path.suffix.lower() == ".npy" else read_image(path)
     d = np.asarray(d)
     if d.ndim != 2:
         raise InputError(path, f"a depth map must be one channel (H, W), got shape {d.shape}")
@@ -205,35 +216,76 @@ def read_depth_map(path: str | os.PathLike) -> np.ndarray:
     raise InputError(path, f"unsupported depth dtype {d.dtype}")
 
 
-def load_events_file(path: str | os.PathLike) -> np.ndarray:
-    """Events (EVENT_DTYPE) from ``.npz``/``.npy``: a structured array with x, y, t, p,
-    arrays named x, y, t, p, or the paper's N x 4 (or 4 x N) ``[t_us, x, y, p]``."""
-    from rgbde.events import make_events, validate_events
+def load_numpy(path: Path, problem: str, *, single: bool = True):
+    """The array of a ``.npy`` file, or of a one-array ``.npz`` (with ``single=False``: the open
+    ``NpzFile``); any other file (told by its first bytes, whatever its name) is
+    ``InputError(path, f"{problem}: not a numpy .npy or .npz file (...)")``."""
+    kind = numpy_file_kind(path)
+    if kind is None:
+        raise InputError(path, f"{problem}: not a numpy .npy or .npz file ({file_start(path)})")
+    try:
+        raw = np.load(path, allow_pickle=False)
+        if kind == "npz" and single:
+            with raw:
+                if len(raw.files) != 1:
+                    raise InputError(path, f"must hold exactly one array, holds {len(raw.files)}: {raw.files}")
+                return raw[raw.files[0]]
+        return raw
+    except InputError:
+        raise
+    except NUMPY_READ_ERRORS as exc:
+        raise InputError(path, f"cannot be read as .{kind} ({exception_text(exc)})") from None
 
+
+#: Event files ``load_events_file`` reads through ``rgbde.recordings`` (by suffix).
+RECORDING_EVENT_SUFFIXES = (".aedat4", ".h5", ".hdf5", ".txt")
+
+
+def load_events_file(path: str | os.PathLike) -> np.ndarray:
+    """Events (EVENT_DTYPE, sorted by t) of a file: ``.npz``/``.npy`` holding a structured
+    array with x, y, t, p, arrays named x, y, t, p, or the paper's N x 4 (or 4 x N)
+    ``[t_us, x, y, p]``; or a recording's event file (``.aedat4``, ``.h5``, ``.txt``)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
-    try:
-        raw = np.load(path, allow_pickle=False)
-    except NUMPY_READ_ERRORS as exc:
-        raise InputError(path, f"cannot be read as .npy/.npz ({exception_text(exc)})") from None
+    if path.suffix.lower() in RECORDING_EVENT_SUFFIXES:
+        from rgbde.recordings.event_files import read_events
+
+        return read_events(path)
+    problem = ("is not an events file of a known kind (.npz/.npy holding x, y, t, p or the paper's N x 4 "
+               f"[t_us, x, y, p]; or {', '.join(RECORDING_EVENT_SUFFIXES)})")
+    raw = load_numpy(path, problem, single=False)
     if isinstance(raw, np.lib.npyio.NpzFile):
-        keys = set(raw.files)
-        if {"x", "y", "t", "p"} <= keys:
-            ev = make_events(raw["x"], raw["y"], raw["t"], raw["p"])
-            return validate_events(ev, str(path))
-        if len(raw.files) != 1:
-            raise InputError(path, f"expected arrays x, y, t, p or one event array, got {sorted(keys)}")
-        raw = raw[raw.files[0]]
+        with raw:
+            keys = set(raw.files)
+            try:
+                if {"x", "y", "t", "p"} <= keys:
+                    columns = {k: raw[k] for k in "txyp"}
+                elif len(raw.files) == 1:
+                    raw = raw[raw.files[0]]
+                    columns = None
+                else:
+                    raise InputError(path, f"expected arrays x, y, t, p or one event array, got {sorted(keys)}")
+            except NUMPY_READ_ERRORS as exc:
+                if isinstance(exc, InputError):
+                    raise
+                raise InputError(path, f"cannot be read as .npz ({exception_text(exc)})") from None
+        if columns is not None:
+            return _sorted_events(events_from_columns(*columns.values(), path), path)
     a = np.asarray(raw)
     if a.dtype.names:
-        return validate_events(a, str(path))
+        if not {"x", "y", "t", "p"} <= set(a.dtype.names):
+            raise InputError(path, f"events need fields x, y, t, p; got dtype {a.dtype}")
+        return _sorted_events(events_from_columns(a["t"], a["x"], a["y"], a["p"], path), path)
     if a.ndim == 2 and 4 in a.shape:
-        cols = a if a.shape[1] == 4 else a.T
-        order = np.argsort(cols[:, 0], kind="stable")
-        cols = cols[order]
-        return validate_events(make_events(cols[:, 1], cols[:, 2], cols[:, 0].astype(np.int64), cols[:, 3]), str(path))
-    raise InputError(path, f"cannot read events from an array of shape {a.shape}")
+        return _sorted_events(events_from_paper(a, path), path)
+    raise InputError(path, f"cannot read events from an array of shape {a.shape} and dtype {a.dtype}")
+
+
+def _sorted_events(events: np.ndarray, path: Path) -> np.ndarray:
+    from rgbde.events import validate_events
+
+    return validate_events(events[np.argsort(events["t"], kind="stable")], str(path))
 
 
 def load_timestamps_us(path: str | os.PathLike) -> np.ndarray:
@@ -241,16 +293,15 @@ def load_timestamps_us(path: str | os.PathLike) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
-    try:
-        if path.suffix.lower() in (".npy", ".npz"):
-            raw = np.load(path, allow_pickle=False)
-            if isinstance(raw, np.lib.npyio.NpzFile):
-                raw = raw[raw.files[0]]
-            t = np.asarray(raw)
-        else:
-            t = np.loadtxt(path, ndmin=1)
-    except NUMPY_READ_ERRORS as exc:
-        raise InputError(path, f"cannot read timestamps ({exception_text(exc)})") from None
+    if path.suffix.lower() in (".npy", ".npz"):
+        t = np.asarray(load_numpy(path, "cannot read timestamps"))
+    else:
+        try:
+            with warnings.catch_warnings():  # an empty file: "holds no timestamp" below says it
+                warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
+                t = np.loadtxt(path, ndmin=1)
+        except (*NUMPY_READ_ERRORS, UnicodeDecodeError) as exc:
+            raise InputError(path, f"cannot read timestamps ({exception_text(exc)})") from None
     if t.ndim > 1 and sum(n > 1 for n in t.shape) > 1:
         raise InputError(path, f"expected one column of timestamps, got an array of shape {t.shape}")
     t = t.ravel()
@@ -258,10 +309,11 @@ def load_timestamps_us(path: str | os.PathLike) -> np.ndarray:
         raise InputError(path, "holds no timestamp")
     if not np.issubdtype(t.dtype, np.number) or not np.all(np.isfinite(t)):
         raise InputError(path, "timestamps must be finite numbers (microseconds)")
+    t = as_timestamps_us(t, path, "timestamps")
     if np.any(np.diff(t) <= 0):
         k = int(np.flatnonzero(np.diff(t) <= 0)[0])
-        raise InputError(path, f"timestamps must increase; entry {k + 1} ({t[k + 1]:g}) follows {t[k]:g}")
-    return np.rint(t).astype(np.int64)
+        raise InputError(path, f"timestamps must increase; entry {k + 1} ({t[k + 1]}) follows {t[k]}")
+    return t
 
 
 __all__ = [
@@ -269,6 +321,7 @@ __all__ = [
     "load_camera",
     "load_events_file",
     "load_json",
+    "load_numpy",
     "load_rig",
     "load_timestamps_us",
     "read_depth_map",

@@ -130,7 +130,8 @@ def calibrate_rig_files(cameras: dict, target: Target, *, reference: str, models
         runs[name] = IntrinsicsRun(target, detections,
                                    calibrate_intrinsics(obs_list, model=models.get(name, "auto")), obs_list)
     cams = {n: runs[n].result.camera for n in cameras}
-    rig = calibrate_rig(observations, cams, reference=reference, target=target, refine_intrinsics=refine_intrinsics)
+    rig = calibrate_rig(observations, cams, reference=reference, target=target, refine_intrinsics=refine_intrinsics,
+                        min_views=min_views)
     return RigRun(target, runs, observations, rig)
 
 

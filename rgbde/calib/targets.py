@@ -324,10 +324,34 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     path = str(path)
     if not os.path.isfile(path):
         raise InputError(path, "no such file")
+    check_complete_jpeg(path)
     image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     if image is None or image.size == 0:
         raise InputError(path, "cannot be read as an image (empty, truncated or not an image file)")
     return image
+
+
+#: How every JPEG file starts (the SOI marker and the first marker's 0xFF).
+JPEG_MAGIC = b"\xff\xd8\xff"
+
+
+def check_complete_jpeg(path: str | os.PathLike) -> None:
+    """``InputError`` naming a JPEG file that is truncated or damaged; other files pass.
+
+    OpenCV decodes a truncated JPEG without an error (libjpeg only prints
+    "Premature end of JPEG file" and fills the rest grey), and the board then
+    seems to be of the wrong size; Pillow's decoder reports the truncation.
+    """
+    with open(path, "rb") as f:
+        if f.read(len(JPEG_MAGIC)) != JPEG_MAGIC:
+            return
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.load()
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as exc:
+        raise InputError(path, f"is a truncated or damaged JPEG file ({exc}); copy or capture it again") from None
 
 
 def to_gray8(image: np.ndarray) -> np.ndarray:

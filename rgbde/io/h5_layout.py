@@ -22,6 +22,7 @@ bounds: reading a window reads only its own events.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -39,6 +40,7 @@ from rgbde.io.sequence import (
     check_camera,
     check_depth_values,
     check_event_array,
+    pose_from_json,
 )
 
 FORMAT = "rgbde.sequence"
@@ -85,6 +87,121 @@ def first_index_at(t_us: int, ms_to_idx: np.ndarray, t_offset_us: int, read_t) -
     return lo + int(np.searchsorted(read_t(lo, hi), t_us, side="left"))
 
 
+# --------------------------------------------------------------------------- opening
+
+#: What h5py raises for damaged object headers, links and chunks (SystemError: h5py's lock
+#: wrapper around an error raised inside HDF5's callbacks, e.g. a link name that is not UTF-8).
+H5_READ_ERRORS = (KeyError, OSError, RuntimeError, SystemError)
+
+
+@contextlib.contextmanager
+def reading_h5(where: str | os.PathLike):
+    """Turn h5py's errors for a damaged file into an ``InputError`` naming ``where``."""
+    try:
+        yield
+    except H5_READ_ERRORS as exc:
+        raise InputError(where, f"is damaged: HDF5 could not read it ({exc})") from None
+
+
+
+def open_h5(path: str | os.PathLike) -> h5py.File:
+    """Open an HDF5 file read-only, refusing one that would read other files.
+
+    Every reader of HDF5 input goes through here. HDF5 lets an object pull its
+    bytes from elsewhere: external links (to an object of another file),
+    external raw storage (a dataset whose bytes are any local file) and virtual
+    datasets (mapped from other files). rgbde's own files and DSEC's use none,
+    and a crafted file could use them to read any file of the user into an
+    output, so ``check_self_contained`` refuses them, and soft links too (they
+    may point anywhere in the link graph and none of our layouts has one).
+
+    Raises:
+        InputError: naming ``path``, when it is not HDF5 or not self-contained.
+    """
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(path, f"cannot be opened as HDF5: {exc}") from None
+    try:
+        check_self_contained(f, path)
+    except BaseException:
+        f.close()
+        raise
+    return f
+
+
+def check_self_contained(f: h5py.File, where: str | os.PathLike) -> None:
+    """``InputError(where, ...)`` for the first link or dataset of ``f`` that reads outside the file.
+
+    Walks every link once (hard links are followed, each group visited once):
+    external and soft links, datasets with external raw storage, virtual datasets.
+    """
+    problems: list[str] = []
+
+    def visit(name: str) -> bool | None:
+        link = f.get(name, getlink=True)
+        if isinstance(link, h5py.ExternalLink):
+            problems.append(f"/{name} is an external link to {link.path!r} in file {link.filename!r}")
+        elif isinstance(link, h5py.SoftLink):
+            problems.append(f"/{name} is a soft link to {link.path!r}")
+        elif not isinstance(link, h5py.HardLink):
+            problems.append(f"/{name} is a link of an unknown kind ({type(link).__name__})")
+        else:
+            obj = f.get(name)
+            if isinstance(obj, h5py.Dataset):
+                if obj.is_virtual:
+                    sources = sorted({src.file_name for src in obj.virtual_sources()})
+                    problems.append(f"/{name} is a virtual dataset mapped from {sources}")
+                elif obj.external:
+                    files = sorted({os.fsdecode(e[0]) for e in obj.external})
+                    problems.append(f"/{name} stores its bytes in external file(s) {files}")
+        return True if problems else None  # a true value stops the walk
+
+    try:
+        f.visit_links(visit)
+    except (*H5_READ_ERRORS, ValueError) as exc:  # ValueError: a name that is not UTF-8, among others
+        raise InputError(where, f"is damaged: HDF5 could not list its objects ({exc})") from None
+    if problems:
+        raise InputError(where, f"{problems[0]}; rgbde reads only self-contained HDF5 files "
+                                "(no external or soft links, external storage or virtual datasets)")
+
+
+def read_int(value, where: str | os.PathLike, name: str) -> int:
+    """One integer from an HDF5 attribute or scalar dataset value (as read); ``InputError`` otherwise.
+
+    Integers must fit int64 (they are times and counts); a float is refused, as
+    is text or an array of more than one value.
+    """
+    a = np.asarray(value)
+    if a.size != 1 or a.dtype.kind not in "iu" or a.ndim > 1:
+        raise InputError(where, f"{name} must be one integer, got {_short(value)}")
+    v = int(a.reshape(()))
+    if not -(2**63) <= v < 2**63:
+        raise InputError(where, f"{name} = {v} does not fit int64")
+    return v
+
+
+def read_text(value) -> str | None:
+    """An HDF5 string attribute as ``str`` (h5py gives ``str`` or ``bytes``); None for anything else."""
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    return value if isinstance(value, str) else None
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def check_dataset(ds, where: str | os.PathLike, *, kinds: str, ndim: int) -> h5py.Dataset:
+    """``ds`` must be a dataset of ``ndim`` dimensions whose dtype kind is one of ``kinds`` (numpy's codes)."""
+    if ds.dtype.kind not in kinds or ds.ndim != ndim:
+        raise InputError(where, f"{ds.name} must be {ndim}-D of kind {kinds!r} (numpy dtype kinds), got shape "
+                                f"{ds.shape} dtype {ds.dtype}")
+    return ds
+
+
 # --------------------------------------------------------------------------- lazy reading
 
 
@@ -102,10 +219,7 @@ class H5Handle:
 
     def get(self) -> h5py.File:
         if self._file is None or self._pid != os.getpid() or not self._file.id.valid:
-            try:
-                self._file = h5py.File(self.path, "r")
-            except OSError as exc:
-                raise InputError(self.path, f"cannot be opened as HDF5: {exc}") from None
+            self._file = open_h5(self.path)
             self._pid = os.getpid()
             self._datasets = {}
         return self._file
@@ -126,7 +240,7 @@ class H5Handle:
         """``dataset(name)[key]`` as an array; a damaged chunk is an ``InputError`` naming the file."""
         try:
             return np.asarray(self.dataset(name)[key])
-        except (OSError, RuntimeError) as exc:
+        except H5_READ_ERRORS as exc:
             raise InputError(self.path, f"is damaged: cannot read /{name.lstrip('/')} ({exc})") from None
 
     def close(self) -> None:
@@ -194,9 +308,12 @@ class H5EventSource:
         lengths = {name: _dataset(g, name, where).shape for name in EVENT_FIELDS}
         if len(set(lengths.values())) != 1 or len(lengths["t"]) != 1:
             raise InputError(where, f"/events/x, y, t, p must be 1-D of one length, got {lengths}")
+        for name in EVENT_FIELDS:
+            check_dataset(g[name], where, kinds="iu", ndim=1)
         self._n = int(lengths["t"][0])
-        self._ms_to_idx = np.asarray(_dataset(g, "ms_to_idx", where)[...], dtype=np.int64)
-        self._t_offset = int(g.attrs.get("t_offset_us", 0))
+        idx_ds = check_dataset(_dataset(g, "ms_to_idx", where), where, kinds="iu", ndim=1)
+        self._ms_to_idx = np.asarray(idx_ds[...]).astype(np.int64)
+        self._t_offset = read_int(g.attrs.get("t_offset_us", 0), where, "/events attribute t_offset_us")
         idx = self._ms_to_idx
         if idx.ndim != 1 or idx.size == 0 or idx[0] != 0 or idx[-1] != self._n or np.any(np.diff(idx) < 0):
             raise InputError(where, f"/events/ms_to_idx is corrupt (must rise from 0 to {self._n})")
@@ -249,15 +366,29 @@ def _json_attr(f, name: str, where: Path):
         raise InputError(where, f"lacks attribute {name!r}")
     try:
         return json.loads(f.attrs[name])
-    except (TypeError, json.JSONDecodeError) as exc:
+    except (TypeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(where, f"attribute {name!r} is not valid JSON: {exc}") from None
 
 
+def _camera_attr(f, name: str, where: Path) -> CameraModel:
+    """A camera from its JSON attribute; any malformed value is an ``InputError`` naming the file."""
+    d = _json_attr(f, name, where)
+    if not isinstance(d, dict):
+        raise InputError(where, f"attribute {name!r} must be a JSON object (a camera), got {type(d).__name__}")
+    try:
+        return CameraModel.from_dict(d, where=f"{where} ({name})")
+    except InputError as exc:
+        raise InputError(exc.where, exc.problem) from None
+    except (TypeError, ValueError, OverflowError) as exc:  # a value of the wrong kind
+        raise InputError(where, f"attribute {name!r} is not a camera description ({exc})") from None
+
+
 def _check_format(f, where: Path) -> None:
-    fmt = f.attrs.get("format")
+    fmt = read_text(f.attrs.get("format"))
     if fmt != FORMAT:
-        raise InputError(where, f"is not an rgbde sequence file (format attribute {fmt!r}, expected {FORMAT!r})")
-    version = int(f.attrs.get("format_version", 0))
+        raise InputError(where, f"is not an rgbde sequence file (format attribute {_short(f.attrs.get('format'))}, "
+                                f"expected {FORMAT!r})")
+    version = read_int(f.attrs.get("format_version", 0), where, "attribute format_version")
     if version > FORMAT_VERSION:
         raise InputError(where, f"format_version {version} is newer than this rgbde reads ({FORMAT_VERSION})")
 
@@ -275,29 +406,30 @@ def load_h5_sequence(path: str | os.PathLike, *, lazy: bool = True, check_events
         f = handle.get()
         _check_format(f, path)
         frames = _group(f, "frames", path)
-        rgb = H5Frames(handle, _dataset(frames, "rgb", path).name)
-        depth = H5Frames(handle, _dataset(frames, "depth", path).name)
+        # kinds and ranks first (nothing is read before); Sequence.validate checks the sizes
+        rgb = H5Frames(handle, check_dataset(_dataset(frames, "rgb", path), path, kinds="u", ndim=4).name)
+        depth = H5Frames(handle, check_dataset(_dataset(frames, "depth", path), path, kinds="f", ndim=3).name)
+        frame_t_us = check_dataset(_dataset(frames, "t_us", path), path, kinds="iu", ndim=1)[...]
         T_rgb_obj = None
         if "poses" in f:
-            T_rgb_obj = np.asarray(_dataset(_group(f, "poses", path), "T_rgb_obj", path)[...])
+            poses = check_dataset(_dataset(_group(f, "poses", path), "T_rgb_obj", path), path, kinds="f", ndim=3)
+            T_rgb_obj = np.asarray(poses[...])
         aps = aps_t_us = None
         if "aps" in f:
             g = _group(f, "aps", path)
-            aps, aps_t_us = _dataset(g, "frames", path)[...], _dataset(g, "t_us", path)[...]
+            aps = check_dataset(_dataset(g, "frames", path), path, kinds="u", ndim=3)[...]
+            aps_t_us = check_dataset(_dataset(g, "t_us", path), path, kinds="iu", ndim=1)[...]
         events = H5EventSource(handle)
-        try:
-            rgb_camera = CameraModel.from_dict(_json_attr(f, "rgb_camera", path), where=f"{path} (rgb_camera)")
-            event_camera = CameraModel.from_dict(_json_attr(f, "event_camera", path), where=f"{path} (event_camera)")
-        except InputError as exc:
-            raise InputError(exc.where, exc.problem) from None
+        rgb_camera = _camera_attr(f, "rgb_camera", path)
+        event_camera = _camera_attr(f, "event_camera", path)
         seq = Sequence(
             rgb=rgb,
             depth=depth,
-            frame_t_us=np.asarray(_dataset(frames, "t_us", path)[...]),
+            frame_t_us=np.asarray(frame_t_us),
             events=events,
             rgb_camera=rgb_camera,
             event_camera=event_camera,
-            T_event_rgb=np.asarray(_json_attr(f, "T_event_rgb", path), dtype=np.float64),
+            T_event_rgb=pose_from_json(_json_attr(f, "T_event_rgb", path), str(path), "attribute T_event_rgb"),
             T_rgb_obj=T_rgb_obj,
             aps=aps,
             aps_t_us=aps_t_us,
@@ -308,7 +440,7 @@ def load_h5_sequence(path: str | os.PathLike, *, lazy: bool = True, check_events
             handle.close()
         seq.validate(path, check_events=check_events)
         return seq
-    except (KeyError, OSError, RuntimeError) as exc:  # h5py's errors for damaged object headers and chunks
+    except H5_READ_ERRORS as exc:
         handle.close()
         raise InputError(path, f"is damaged: HDF5 could not read it ({exc})") from None
     except BaseException:

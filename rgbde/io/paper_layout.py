@@ -86,9 +86,41 @@ def _require(path: Path) -> Path:
     return path
 
 
+#: How numpy's files start: ``.npy`` its own magic, ``.npz`` a zip archive (an empty one: end record).
+NPY_MAGIC = b"\x93NUMPY"
+NPZ_MAGICS = (b"PK\x03\x04", b"PK\x05\x06")
+
+
+def numpy_file_kind(path: str | os.PathLike) -> str | None:
+    """``"npy"``, ``"npz"`` or None (anything else), from the first bytes of the file at ``path``."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(NPY_MAGIC))
+    except OSError as exc:
+        raise InputError(path, f"cannot be read: {exception_text(exc)}") from None
+    if head.startswith(NPY_MAGIC):
+        return "npy"
+    if head.startswith(NPZ_MAGICS):
+        return "npz"
+    return None
+
+
+def file_start(path: str | os.PathLike) -> str:
+    """The first bytes of a file, for a message that says what it is not."""
+    with open(path, "rb") as f:
+        head = f.read(8)
+    return f"it starts with {head!r}" if head else "it is empty"
+
+
+def _require_kind(path: Path, kind: str) -> None:
+    if numpy_file_kind(path) != kind:
+        raise InputError(path, f"cannot be read as .{kind}: not a numpy .{kind} file ({file_start(path)})")
+
+
 def load_npz_single(path: str | os.PathLike) -> np.ndarray:
     """The one array an ``.npz`` file holds, whatever its key (``arr_0``, ...)."""
     path = _require(Path(path))
+    _require_kind(path, "npz")
     try:
         with np.load(path, allow_pickle=False) as data:
             keys = list(data.files)
@@ -104,6 +136,7 @@ def load_npz_single(path: str | os.PathLike) -> np.ndarray:
 def load_npy(path: str | os.PathLike) -> np.ndarray:
     """An ``.npy`` array (no pickles)."""
     path = _require(Path(path))
+    _require_kind(path, "npy")
     try:
         return np.load(path, allow_pickle=False)
     except NUMPY_READ_ERRORS as exc:
@@ -114,7 +147,7 @@ def load_json(path: str | os.PathLike) -> dict:
     path = _require(Path(path))
     try:
         data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(path, f"cannot be read as JSON: {exc}") from None
     if not isinstance(data, dict):
         raise InputError(path, f"must hold a JSON object, holds {type(data).__name__}")
@@ -142,13 +175,30 @@ def _as_integers(a: np.ndarray, where: Path, what: str, *, lo: int, hi: int, dty
     return a.astype(dtype)
 
 
-def _timestamps_us(a: np.ndarray, where: Path, what: str) -> np.ndarray:
-    """Timestamps [us] -> int64; float files are rounded to the nearest microsecond."""
+#: Float timestamps [us] must lie in [-2^63, 2^63) to become int64 (a cast would wrap them silently).
+INT64_LIMIT = float(2**63)
+
+
+def as_timestamps_us(a, where: str | os.PathLike, what: str) -> np.ndarray:
+    """Timestamps [us] (any numeric array) -> int64; floats are rounded to the nearest microsecond.
+
+    NaN, inf and values beyond int64 (about 292,000 years of microseconds) are
+    refused, naming ``where`` and the first such value.
+    """
     a = _numeric(np.asarray(a), where, what)
     if a.dtype.kind == "f":
         if not np.all(np.isfinite(a)):
             raise InputError(where, f"{what} contain NaN or inf")
-        return np.rint(a).astype(np.int64)
+        a = np.rint(a)
+        bad = np.flatnonzero((a < -INT64_LIMIT) | (a >= INT64_LIMIT))
+    elif a.dtype.kind == "u":
+        bad = np.flatnonzero(a > np.iinfo(np.int64).max)
+    else:
+        bad = np.zeros(0, dtype=np.int64)
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(where, f"{what}: entry {i} is {float(a.flat[i]):g} us, beyond the range of int64 "
+                                f"microseconds (|t| < 9.2e18 us)")
     return a.astype(np.int64)
 
 
@@ -201,7 +251,7 @@ def _with_model(camera: CameraModel, model: str | None) -> CameraModel:
     so a "5" camera with k3 = p1 = p2 = 0 reads back as "k1k2"; the model name
     kept in rgbde.json restores it. Otherwise the camera is returned unchanged.
     """
-    if model is None or model == camera.distortion or model not in DISTORTION_MODELS:
+    if not isinstance(model, str) or model == camera.distortion or model not in DISTORTION_MODELS:
         return camera
     full = np.zeros(8)
     d = camera.opencv_distortion()
@@ -228,10 +278,26 @@ def events_from_paper(raw: np.ndarray, where: Path) -> np.ndarray:
     if raw.ndim != 2 or 4 not in raw.shape:
         raise InputError(where, f"events must have shape (N, 4) or (4, N) as [t_us, x, y, p], got {raw.shape}")
     cols = raw if raw.shape[1] == 4 else raw.T
-    t = _timestamps_us(cols[:, 0], where, "event timestamps")
-    x = _as_integers(cols[:, 1], where, "event x", lo=0, hi=np.iinfo(np.uint16).max)
-    y = _as_integers(cols[:, 2], where, "event y", lo=0, hi=np.iinfo(np.uint16).max)
-    return make_events(x, y, t, cols[:, 3])
+    return events_from_columns(cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3], where)
+
+
+def events_from_columns(t, x, y, p, where: str | os.PathLike) -> np.ndarray:
+    """Columns t [us], x, y [px], p (> 0 positive) of one length -> structured events (not sorted here).
+
+    Each column is checked: numeric, 1-D; t within int64 microseconds; x, y
+    whole numbers in [0, 65535].
+    """
+    columns = {"t": np.asarray(t), "x": np.asarray(x), "y": np.asarray(y), "p": np.asarray(p)}
+    shapes = {k: c.shape for k, c in columns.items()}
+    if any(len(s) != 1 for s in shapes.values()) or len(set(shapes.values())) != 1:
+        raise InputError(where, f"event columns t, x, y, p must be 1-D of one length, got shapes {shapes}")
+    t = as_timestamps_us(columns["t"], where, "event timestamps")
+    x = _as_integers(columns["x"], where, "event x", lo=0, hi=np.iinfo(np.uint16).max)
+    y = _as_integers(columns["y"], where, "event y", lo=0, hi=np.iinfo(np.uint16).max)
+    p = _numeric(columns["p"], where, "event polarity")
+    if p.dtype.kind == "f" and not np.all(np.isfinite(p)):
+        raise InputError(where, "event polarity contains NaN or inf")
+    return make_events(x, y, t, p)
 
 
 def events_to_paper(events: np.ndarray) -> np.ndarray:
@@ -357,7 +423,8 @@ def load_paper_sequence(folder: str | os.PathLike) -> Sequence:
         )
     n = rgb.shape[0]
     ts_path = folder / FRAME_TS_FILE
-    frame_t_us = check_frame_times(_timestamps_us(load_npz_single(ts_path), ts_path, "frame timestamps"), str(ts_path))
+    frame_t_us = check_frame_times(as_timestamps_us(load_npz_single(ts_path), ts_path, "frame timestamps"),
+                                   str(ts_path))
     if frame_t_us.shape[0] != n:
         raise InputError(ts_path, f"holds {frame_t_us.shape[0]} timestamps but {FRAMES_FILE} holds {n} frames")
 
@@ -394,11 +461,14 @@ def _load_extras(path: Path) -> dict:
     extras = load_json(path)
     if extras.get("format") != EXTRAS_FORMAT:
         raise InputError(path, f"format is {extras.get('format')!r}, expected {EXTRAS_FORMAT!r}")
-    if int(extras.get("format_version", 0)) > EXTRAS_VERSION:
-        version = extras["format_version"]
+    version = extras.get("format_version", 0)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise InputError(path, f"format_version must be an integer, got {version!r}")
+    if version > EXTRAS_VERSION:
         raise InputError(path, f"format_version {version} is newer than this rgbde reads ({EXTRAS_VERSION})")
-    if not isinstance(extras.get("meta", {}), dict):
-        raise InputError(path, "meta must be a JSON object")
+    for key in ("meta", "distortion_models"):
+        if not isinstance(extras.get(key, {}), dict):
+            raise InputError(path, f"{key} must be a JSON object")
     return extras
 
 
@@ -450,7 +520,7 @@ def _load_aps(folder: Path, camera: CameraModel) -> tuple[np.ndarray | None, np.
         size = f"{camera.width}x{camera.height}"
         raise InputError(path, f"APS frames are {raw.shape[2]}x{raw.shape[1]} but {DVS_FILE} says {size}")
     aps = _as_integers(raw, path, "APS frames", lo=0, hi=255, dtype=np.uint8)
-    t = _timestamps_us(load_npz_single(ts_path), ts_path, "APS timestamps")
+    t = as_timestamps_us(load_npz_single(ts_path), ts_path, "APS timestamps")
     t = check_frame_times(t, str(ts_path), name="APS timestamps")
     if t.shape[0] != aps.shape[0]:
         raise InputError(ts_path, f"holds {t.shape[0]} timestamps but {APS_FILE} holds {aps.shape[0]} frames")

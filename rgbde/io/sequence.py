@@ -166,6 +166,20 @@ def check_poses(T, n: int | None, where: str, *, name: str = "poses") -> np.ndar
         raise InputError(where, f"{name}: {exc.problem}") from None
 
 
+def pose_from_json(value, where: str, name: str) -> np.ndarray:
+    """A rigid transform (4, 4) float64 from a JSON 4 x 4 list; ``InputError(where, ...)`` naming ``name``."""
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(where, f"{name} must be a 4 x 4 list of numbers") from None
+    if T.shape != (4, 4):
+        raise InputError(where, f"{name} must be 4 x 4, got shape {T.shape}")
+    try:
+        return validate_pose(T, where)
+    except InputError as exc:
+        raise InputError(where, f"{name}: {exc.problem}") from None
+
+
 def check_frames(frames, n: int, camera: CameraModel, where: str, *, name: str, channels: int | None, dtype) -> None:
     """Frames (n, H, W[, channels]) of ``dtype`` with H, W the camera's image size."""
     shape = tuple(frames.shape)

@@ -23,7 +23,9 @@ epoch).
 
 from __future__ import annotations
 
+import contextlib
 import os
+import struct
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -56,24 +58,117 @@ def check_aedat4(path: str | os.PathLike) -> Path:
     return path
 
 
+@contextlib.contextmanager
+def _decoding(path: Path):
+    """The ``aedat`` decoder's errors -> ``InputError`` naming the file.
+
+    Besides Python errors, the decoder (Rust, through pyo3) panics on some
+    corrupt headers; pyo3 raises a ``PanicException``, a ``BaseException``.
+    """
+    try:
+        yield
+    except (RuntimeError, OSError, ValueError, UnicodeDecodeError) as exc:
+        raise InputError(path, f"cannot be decoded as AEDAT 4 (truncated or corrupt?): {exc}") from None
+    except BaseException as exc:
+        if type(exc).__name__ != "PanicException":
+            raise
+        raise InputError(path, f"cannot be decoded as AEDAT 4 (corrupt: the decoder failed on {exc})") from None
+
+
+def check_aedat4_layout(path: Path) -> None:
+    """Refuse a file whose header or packet sizes are corrupt, before the decoder sees it.
+
+    The ``aedat`` decoder trusts the file: a header description that is not
+    UTF-8 makes it panic inside a panic (the process aborts), and a packet that
+    declares more bytes than the file holds is allocated before it is read. So
+    the layout is walked here first (AEDAT 4.0: the magic, a uint32 header
+    size, the ``IOHE`` flatbuffer header with the compression, the data table's
+    position and an XML description; then packets of int32 stream id, uint32
+    size and payload up to the data table).
+    """
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        f.seek(len(MAGIC) + 2)  # "#!AER-DAT4.0\r\n"
+        head = f.read(4)
+        if len(head) < 4:
+            raise InputError(path, "is truncated: it ends inside the AEDAT 4 header")
+        n_header = struct.unpack("<I", head)[0]
+        start = len(MAGIC) + 2 + 4
+        if start + n_header > size:
+            raise InputError(path, f"is truncated or corrupt: its AEDAT 4 header needs {start + n_header} bytes, "
+                                   f"the file has {size}")
+        table_pos = _io_header_table_position(path, f.read(n_header))
+        end = size if table_pos < 0 else table_pos
+        if end > size:
+            raise InputError(path, f"is truncated or corrupt: its packets end at byte {end} (the header says), "
+                                   f"the file has {size} bytes")
+        pos = start + n_header
+        while pos < end:
+            f.seek(pos)
+            head = f.read(8)
+            if len(head) < 8 and table_pos < 0:
+                return  # an unfinished recording's last, partial packet: the decoder reports it
+            n = struct.unpack("<iI", head)[1] if len(head) == 8 else None
+            if n is None or pos + 8 + n > end:
+                if table_pos < 0:
+                    return
+                raise InputError(path, f"is corrupt: the packet at byte {pos} declares {n} bytes, past the end "
+                                       f"of the packets at byte {end}")
+            pos += 8 + n
+
+
+def _io_header_table_position(path: Path, buf: bytes) -> int:
+    """The data table position of the ``IOHE`` flatbuffer header; its XML description must be UTF-8 XML."""
+    import xml.etree.ElementTree as ET
+
+    def u32(i: int) -> int:
+        if not 0 <= i <= len(buf) - 4:
+            raise InputError(path, "is corrupt: its AEDAT 4 header points outside itself")
+        return struct.unpack_from("<I", buf, i)[0]
+
+    if buf[4:8] != b"IOHE":
+        raise InputError(path, "is corrupt: its header is not an AEDAT 4 IOHeader")
+    root = u32(0)
+    vtable = root - struct.unpack("<i", struct.pack("<I", u32(root)))[0]
+    if not 0 <= vtable <= len(buf) - 4:
+        raise InputError(path, "is corrupt: its AEDAT 4 header points outside itself")
+    vsize = struct.unpack_from("<H", buf, vtable)[0]
+    end = min(len(buf), vtable + vsize)  # a field past the vtable's end is absent (its default)
+    fields = [struct.unpack_from("<H", buf, vtable + 4 + 2 * k)[0] if vtable + 6 + 2 * k <= end else 0
+              for k in range(3)]  # compression, dataTablePosition, infoNode
+    table_pos = -1
+    if fields[1]:
+        i = root + fields[1]
+        table_pos = struct.unpack("<q", struct.pack("<II", u32(i), u32(i + 4)))[0]
+    if fields[2]:
+        i = root + fields[2]
+        at = i + u32(i)
+        n = u32(at)
+        if at + 4 + n > len(buf):
+            raise InputError(path, "is corrupt: its AEDAT 4 header's description runs past the header")
+        try:
+            ET.fromstring(buf[at + 4:at + 4 + n].decode("utf-8"))
+        except (UnicodeDecodeError, ET.ParseError) as exc:
+            raise InputError(path, f"is corrupt: its AEDAT 4 header's description is not UTF-8 XML ({exc})") from None
+    return table_pos
+
+
 def _decoder(path: Path):
     import aedat
 
-    try:
+    check_aedat4_layout(path)
+    with _decoding(path):
         return aedat.Decoder(path)
-    except (RuntimeError, OSError, ValueError) as exc:
-        raise InputError(path, f"cannot be decoded as AEDAT 4 (truncated or corrupt?): {exc}") from None
 
 
 def _iterate(path: Path, decoder) -> Iterator[dict]:
     """The decoder's packets; its errors become ``InputError`` naming the file."""
     while True:
         try:
-            packet = next(decoder)
+            with _decoding(path):
+                packet = next(decoder)
         except StopIteration:
             return
-        except (RuntimeError, OSError, ValueError) as exc:
-            raise InputError(path, f"cannot be decoded as AEDAT 4 (truncated or corrupt?): {exc}") from None
         yield packet
 
 
@@ -90,7 +185,9 @@ class Aedat4Stream:
 def aedat4_streams(path: str | os.PathLike) -> list[Aedat4Stream]:
     """The streams declared in the file's header, by id."""
     path = check_aedat4(path)
-    table = _decoder(path).id_to_stream()
+    decoder = _decoder(path)
+    with _decoding(path):
+        table = decoder.id_to_stream()
     return [Aedat4Stream(int(i), str(d.get("type")), d.get("width"), d.get("height")) for i, d in sorted(table.items())]
 
 

@@ -37,7 +37,15 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE, validate_events
 from rgbde.io.atomic import check_can_write_file, commit_file, remove_path, temp_sibling
-from rgbde.io.h5_layout import AtomicH5Writer, ms_to_idx_entries
+from rgbde.io.h5_layout import (
+    AtomicH5Writer,
+    check_dataset,
+    ms_to_idx_entries,
+    open_h5,
+    read_int,
+    read_text,
+    reading_h5,
+)
 from rgbde.io.sequence import EVENT_CHUNK, EventSource
 from rgbde.recordings.event_stream import PacketChecker
 
@@ -56,8 +64,8 @@ def is_event_h5(path: str | os.PathLike) -> bool:
     if not path.is_file() or not h5py.is_hdf5(path):
         return False
     try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") == "rgbde.sequence":
+        with open_h5(path) as f, reading_h5(path):
+            if read_text(f.attrs.get("format")) == "rgbde.sequence":
                 return False
             g = f.get("events")
             return isinstance(g, h5py.Group) and all(isinstance(g.get(k), h5py.Dataset) for k in "xytp")
@@ -83,11 +91,7 @@ class H5Events:
         self.path = Path(path)
         if not self.path.is_file():
             raise InputError(self.path, "no such file")
-        try:
-            f = h5py.File(self.path, "r")
-        except OSError as exc:
-            raise InputError(self.path, f"cannot be opened as HDF5: {exc}") from None
-        with f:
+        with open_h5(self.path) as f, reading_h5(self.path):
             g = f.get("events")
             if not isinstance(g, h5py.Group):
                 raise InputError(self.path, "lacks group /events (a DSEC-style event file has /events/x, y, t, p)")
@@ -103,7 +107,11 @@ class H5Events:
             self._n = int(shapes["t"][0])
             self._t_offset, self._relative, idx = self._read_index(f, g)
             if sensor_size is None and "width" in f.attrs and "height" in f.attrs:
-                sensor_size = (int(f.attrs["width"]), int(f.attrs["height"]))
+                sensor_size = (read_int(f.attrs["width"], self.path, "attribute width"),
+                               read_int(f.attrs["height"], self.path, "attribute height"))
+                if sensor_size[0] <= 0 or sensor_size[1] <= 0:
+                    raise InputError(self.path, f"sensor size (attributes width, height) must be positive, got "
+                                                f"{sensor_size[0]}x{sensor_size[1]}")
             self.sensor_size = None if sensor_size is None else (int(sensor_size[0]), int(sensor_size[1]))
             self._ms_to_idx = idx
             t = g["t"]
@@ -114,12 +122,13 @@ class H5Events:
     def _read_index(self, f: h5py.File, g: h5py.Group) -> tuple[int, bool, np.ndarray | None]:
         """(t_offset [us], whether t is relative to it, ms_to_idx or None)."""
         if isinstance(f.get("ms_to_idx"), h5py.Dataset) or isinstance(f.get("t_offset"), h5py.Dataset):
-            offset = int(np.asarray(f["t_offset"][()])) if "t_offset" in f else 0
-            idx = np.asarray(f["ms_to_idx"][...], dtype=np.int64) if "ms_to_idx" in f else None
+            offset = read_int(self._dataset(f, "t_offset")[()], self.path, "/t_offset") if "t_offset" in f else 0
+            idx = self._index(self._dataset(f, "ms_to_idx")) if "ms_to_idx" in f else None
             relative = True
         elif isinstance(g.get("ms_to_idx"), h5py.Dataset):  # rgbde's sequence layout
-            offset = int(g["ms_to_idx"].attrs.get("t_offset_us", g.attrs.get("t_offset_us", 0)))
-            idx = np.asarray(g["ms_to_idx"][...], dtype=np.int64)
+            offset = read_int(g["ms_to_idx"].attrs.get("t_offset_us", g.attrs.get("t_offset_us", 0)), self.path,
+                              "/events/ms_to_idx attribute t_offset_us")
+            idx = self._index(g["ms_to_idx"])
             relative = False
         else:
             return 0, False, None
@@ -127,6 +136,14 @@ class H5Events:
             if idx.ndim != 1 or idx.size == 0 or idx[0] < 0 or idx.max() > self._n or np.any(np.diff(idx) < 0):
                 raise InputError(self.path, f"ms_to_idx is corrupt (must rise from >= 0 to at most {self._n})")
         return offset, relative, idx
+
+    def _dataset(self, f: h5py.File, name: str) -> h5py.Dataset:
+        if not isinstance(f.get(name), h5py.Dataset):
+            raise InputError(self.path, f"/{name} must be a dataset")
+        return f[name]
+
+    def _index(self, ds: h5py.Dataset) -> np.ndarray:
+        return np.asarray(check_dataset(ds, self.path, kinds="iu", ndim=1)[...]).astype(np.int64)
 
     def _abs(self, t) -> int:
         return int(t) + (self._t_offset if self._relative else 0)
@@ -168,21 +185,18 @@ class H5Events:
         return lo + int(np.searchsorted(t_ds[lo:hi], target, side="left"))
 
     def _open(self) -> h5py.File:
-        try:
-            return h5py.File(self.path, "r")
-        except OSError as exc:
-            raise InputError(self.path, f"cannot be opened as HDF5: {exc}") from None
+        return open_h5(self.path)
 
     def window(self, t0_us: int, t1_us: int) -> np.ndarray:
         if t1_us <= t0_us or self._n == 0:
             return np.zeros(0, dtype=EVENT_DTYPE)
-        with self._open() as f:
+        with self._open() as f, reading_h5(self.path):
             i0 = self._first_at(f, t0_us)
             i1 = self._first_at(f, t1_us)
             return self._read(f, i0, i1)
 
     def slice(self, i0: int, i1: int) -> np.ndarray:
-        with self._open() as f:
+        with self._open() as f, reading_h5(self.path):
             return self._read(f, i0, i1)
 
     def _read(self, f: h5py.File, i0: int, i1: int) -> np.ndarray:
@@ -205,7 +219,7 @@ class H5Events:
         """Scan all events chunk by chunk: sorted, inside the sensor, polarity in {0, 1} or {-1, +1}."""
         w, h = self.sensor_size if self.sensor_size is not None else (None, None)
         checker = PacketChecker(self.path, w, h)
-        with self._open() as f:
+        with self._open() as f, reading_h5(self.path):
             p_ds = f["events/p"]
             for i0 in range(0, self._n, EVENT_CHUNK):
                 i1 = min(self._n, i0 + EVENT_CHUNK)

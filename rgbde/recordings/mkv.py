@@ -182,6 +182,8 @@ def _open_container(path: Path):
         return av.open(str(path))
     except av.error.FFmpegError as exc:
         raise InputError(path, f"cannot be opened as a Matroska recording: {exc}") from None
+    except UnicodeDecodeError as exc:  # PyAV decodes the file's tags as UTF-8
+        raise InputError(path, f"is corrupt: a tag or track name is not UTF-8 text ({exc})") from None
 
 
 def _fraction(x) -> Fraction:
@@ -225,13 +227,22 @@ class KinectRecording:
                 if str(att.name).lower() == "calibration.json" or "K4A_CALIBRATION_FILE" in att.metadata:
                     self._calibration_json = bytes(att.data)
                     break
+        except UnicodeDecodeError as exc:  # PyAV decodes tags and track names as UTF-8
+            raise InputError(self.path, f"is corrupt: a tag or track name is not UTF-8 text ({exc})") from None
         finally:
             container.close()
         if not any(name in self.tracks for name in VIDEO_TRACKS):
             raise InputError(self.path, "has no COLOR, DEPTH or IR track: not an Azure Kinect recording")
-        self.start_offset_us = _us_from_ns(int(self.tags.get("K4A_START_OFFSET_NS", "0") or 0))
-        self.depth_delay_us = _us_from_ns(int(self.tags.get("K4A_DEPTH_DELAY_NS", "0") or 0))
+        self.start_offset_us = _us_from_ns(self._int_tag("K4A_START_OFFSET_NS"))
+        self.depth_delay_us = _us_from_ns(self._int_tag("K4A_DEPTH_DELAY_NS"))
         self._calibration = None
+
+    def _int_tag(self, name: str) -> int:
+        text = self.tags.get(name, "0") or "0"
+        try:
+            return int(text)
+        except ValueError:
+            raise InputError(self.path, f"tag {name} must be an integer [ns], got {text[:40]!r}") from None
 
     def _read_tracks(self, container) -> dict[str, KinectTrack]:
         tracks = {}

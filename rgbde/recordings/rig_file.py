@@ -41,6 +41,7 @@ calibration also writes) must agree with the cameras' ``T_cam_ref`` to 1e-6.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, compose, invert, validate_pose
 from rgbde.io.atomic import atomic_write_path, check_can_write_file
+from rgbde.io.sequence import pose_from_json
 
 CAMERA_NAMES = ("rgb", "depth", "event")
 AGREE_ATOL = 1e-6
@@ -132,22 +134,13 @@ class ResolvedRig:
     source: str
 
 
-def _matrix(value, where: str, name: str) -> np.ndarray:
-    try:
-        T = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(where, f"{name} must be a 4 x 4 list of numbers") from None
-    if T.shape != (4, 4):
-        raise InputError(where, f"{name} must be 4 x 4, got shape {T.shape}")
-    try:
-        return validate_pose(T, where)
-    except InputError as exc:
-        raise InputError(where, f"{name}: {exc.problem}") from None
-
-
 def _integer(value, where: str, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+    """A whole number of the sync section, within int64 (it becomes microseconds or a frame count)."""
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or (isinstance(value, float) and not math.isfinite(value)) or value != int(value)):
         raise InputError(where, f"sync.{name} must be a whole number, got {value!r}")
+    if not -(2**63) <= int(value) < 2**63:
+        raise InputError(where, f"sync.{name} = {value!r} is beyond the range of int64")
     return int(value)
 
 
@@ -166,7 +159,7 @@ def parse_sync(d, where: str) -> SyncSpec:
         return SyncSpec(offset_us=_integer(d["offset_us"], where, "offset_us"))
     fps = d.get("fps")
     if fps is not None:
-        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (0 < fps < math.inf):
             raise InputError(where, f"sync.fps must be a positive number [Hz], got {fps!r}")
         fps = float(fps)
     delta = d.get("delta_frames")
@@ -199,7 +192,7 @@ def parse_rig(data: dict, *, source: str = "rig") -> RigFile:
             raise InputError(source, f"cameras.{name} must be an object")
         cameras[name] = camera_from_json(entry, where=f"{source}: cameras.{name}")
         if "T_cam_ref" in entry:
-            T_cam_ref[name] = _matrix(entry["T_cam_ref"], source, f"cameras.{name}.T_cam_ref")
+            T_cam_ref[name] = pose_from_json(entry["T_cam_ref"], source, f"cameras.{name}.T_cam_ref")
         elif name != reference:
             raise InputError(source, f"cameras.{name} lacks T_cam_ref (points of {reference} -> points of {name}, m)")
     correction = None
@@ -210,7 +203,7 @@ def parse_rig(data: dict, *, source: str = "rig") -> RigFile:
     rig = RigFile(source, reference, cameras, T_cam_ref, correction, parse_sync(data.get("sync"), source))
     for key in ("T_event_rgb", "T_rgb_depth", "T_event_depth"):
         if key in data:
-            given = _matrix(data[key], source, key)
+            given = pose_from_json(data[key], source, key)
             a, b = key[2:].split("_")
             derived = rig.T(a, b)
             if derived is not None and np.abs(derived - given).max() > AGREE_ATOL:
@@ -226,7 +219,7 @@ def load_rig_file(path: str | os.PathLike) -> RigFile:
         raise InputError(path, "no such file")
     try:
         data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(path, f"is not valid JSON ({exc})") from None
     return parse_rig(data, source=str(path))
 

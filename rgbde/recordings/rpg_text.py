@@ -38,6 +38,8 @@ from rgbde.recordings.event_stream import PacketChecker, StreamedEventSource
 #: Lines parsed per chunk (about 10 MB of text).
 CHUNK_LINES = 1 << 18
 _UINT16_MAX = np.iinfo(np.uint16).max
+#: Largest |t| [s] whose microseconds fit int64 (about 292,000 years); beyond it a cast would wrap.
+MAX_ABS_T_S = 2.0**63 / US_PER_S
 
 
 def _is_data(line: bytes) -> bool:
@@ -111,6 +113,8 @@ class _Chunk:
 def _value_problem(t, x, y, p) -> str | None:
     if not np.isfinite(t):
         return "timestamp is not a finite number"
+    if not abs(t) < MAX_ABS_T_S:
+        return f"timestamp {t:g} s is beyond the range of int64 microseconds (|t| < {MAX_ABS_T_S:.3g} s)"
     for name, v in (("x", x), ("y", y)):
         if v != np.floor(v) or v < 0 or v > _UINT16_MAX:
             return f"{name} must be a whole number of pixels in [0, {_UINT16_MAX}]"
@@ -132,8 +136,8 @@ def parse_chunk(chunk: _Chunk, path: Path) -> np.ndarray:
     if cols.shape[1] != 4 or cols.shape[0] != len(data):
         raise chunk.first_bad_line(path)
     t, x, y, p = cols.T
-    ok = (np.isfinite(t) & (x == np.floor(x)) & (x >= 0) & (x <= _UINT16_MAX) & (y == np.floor(y)) & (y >= 0)
-          & (y <= _UINT16_MAX) & ((p == 0) | (p == 1) | (p == -1)))
+    ok = (np.isfinite(t) & (np.abs(t) < MAX_ABS_T_S) & (x == np.floor(x)) & (x >= 0) & (x <= _UINT16_MAX)
+          & (y == np.floor(y)) & (y >= 0) & (y <= _UINT16_MAX) & ((p == 0) | (p == 1) | (p == -1)))
     if not ok.all():
         raise chunk.first_bad_line(path)
     out = np.empty(t.shape[0], dtype=EVENT_DTYPE)
