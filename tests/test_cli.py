@@ -112,8 +112,8 @@ def test_bench_text_output_spreads_table_rows_over_lines(capsys):
     assert lines[1].split()[1] == "1.250" and lines[2].split(None, 1)[1] == "crop"
 
 
-def test_demo_runs_end_to_end_on_a_short_sequence(tmp_path, capsys):
-    """``rgbde demo`` (what ``make demo`` runs), shortened: every step, every output file."""
+def test_demo_runs_end_to_end_on_a_short_sequence_twice(tmp_path, capsys):
+    """``rgbde demo`` (what ``make demo`` runs), shortened: every step, every output file, then once more."""
     from rgbde.cli.main import main
 
     out = tmp_path / "demo"
@@ -125,3 +125,11 @@ def test_demo_runs_end_to_end_on_a_short_sequence(tmp_path, capsys):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     results = json.loads((out / "results.json").read_text())
     assert results["frames"]["30"] == 9 and "icp" in results["failures"]
+    # A second run (`make demo` twice) replaces its own files and reuses its sequence; nothing hidden is left.
+    sequence = (out / "paper_motion_seed1.h5").read_bytes()
+    assert main(["demo", "--out", str(out), "--sequences", "1", "--seconds", "0.3", "--trackers", "icp"]) == 0
+    again = json.loads((out / "results.json").read_text())
+    assert (again["frames"], again["failures"]) == (results["frames"], results["failures"])
+    assert (out / "paper_motion_seed1.h5").read_bytes() == sequence
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]

@@ -195,7 +195,11 @@ def test_empty_and_binary_input_files_name_the_file(tmp_path):
 def test_choices_are_named_by_their_flag(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc, err = run_cli(["dataset", "event", "--n", "4", "--config", "huge", "--out", "d"], capsys)
-    assert rc == 2 and "rgbde dataset: error: --config: unknown data scale 'huge'; expected one of ['cpu', 'paper']" in err
+    from rgbde.learn.registry import DATA_PRESETS
+
+    presets = sorted(DATA_PRESETS["event"])  # the registry's, whatever presets it gains
+    assert "cpu" in presets and "paper" in presets
+    assert rc == 2 and f"rgbde dataset: error: --config: unknown data scale 'huge'; expected one of {presets}" in err
     rc, err = run_cli(["render", "--background", "no-such-photo", "--out", "r.png"], capsys)
     assert rc == 2 and "rgbde render: error: --background: unknown photo 'no-such-photo'" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -19,7 +19,8 @@ def kill_at_random(argv, lock: Path, delay_s: float) -> bool:
                             stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 300
-        while not lock.exists() and proc.poll() is None:
+        while not lock.exists():
+            assert proc.poll() is None, "the command ended without taking its lock"
             assert time.monotonic() < deadline, "the command never took its lock"
             time.sleep(0.01)
         time.sleep(delay_s)
