@@ -23,7 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from rgbde.errors import InputError
@@ -68,6 +68,7 @@ def read_or_input_error(read, path, *, inputs=None):
         error = exc
         assert str(path) in exc.where, f"InputError does not name {path}: {exc}"
     assert digest(inputs) == before, "the reader changed its input"
+    event("InputError" if error is not None else "read without error")
     return error
 
 
@@ -317,7 +318,7 @@ def test_h5_sequence_fixture_reads(h5_sequence):
     load_and_use(h5_sequence)  # the undamaged file is valid: the fuzzing starts from a good input
 
 
-@settings(max_examples=examples(60))
+@settings(max_examples=examples(120))
 @given(data=st.data())
 def test_fuzz_h5_sequence(h5_sequence, data):
     damage = data.draw(h5_damage(h5_sequence))
@@ -353,7 +354,7 @@ def test_paper_folder_fixture_reads(paper_folder):
     load_and_use(paper_folder)
 
 
-@settings(max_examples=examples(60))
+@settings(max_examples=examples(120))
 @given(data=st.data())
 def test_fuzz_paper_folder(paper_folder, data):
     name, how, value = data.draw(paper_damage(paper_folder))
@@ -396,7 +397,7 @@ def test_dsec_fixture_reads(dsec_file):
     read_event_file(dsec_file)
 
 
-@settings(max_examples=examples(60))
+@settings(max_examples=examples(120))
 @given(data=st.data())
 def test_fuzz_dsec_h5(dsec_file, data):
     damage = data.draw(h5_damage(dsec_file))
@@ -426,7 +427,7 @@ def test_text_fixture_reads(text_file):
     read_event_file(text_file)
 
 
-@settings(max_examples=examples(60))
+@settings(max_examples=examples(120))
 @given(data=st.data())
 def test_fuzz_text_events(text_file, data):
     raw = text_file.read_bytes()
@@ -458,7 +459,7 @@ def test_aedat4_fixture_reads(aedat4_file):
     read_aedat4(aedat4_file)
 
 
-@settings(max_examples=examples(60))
+@settings(max_examples=examples(120))
 @given(data=st.data())
 def test_fuzz_aedat4(aedat4_file, data):
     content = data.draw(new_content(aedat4_file.read_bytes()))
@@ -482,7 +483,7 @@ def test_mkv_fixture_reads():
     read_mkv(MKV)
 
 
-@settings(max_examples=examples(40))
+@settings(max_examples=examples(80))
 @given(data=st.data())
 def test_fuzz_mkv(data):
     content = data.draw(new_content(MKV.read_bytes()))
@@ -520,7 +521,7 @@ def test_rig_fixture_reads(tmp_path):
     read_rig(path)
 
 
-@settings(max_examples=examples(100))
+@settings(max_examples=examples(200))
 @given(content=json_content(_rig_json()))
 def test_fuzz_rig_json(content):
     read_damaged("rig.json", lambda p: p.write_bytes(content), read_rig)
@@ -540,7 +541,7 @@ def test_rig_config_fixture_reads(tmp_path):
     assert load_rig_config(tmp_path / "rig.json").reference == "depth"
 
 
-@settings(max_examples=examples(60))
+@settings(max_examples=examples(120))
 @given(content=json_content(RIG_CONFIG), suffix=st.sampled_from([".json", ".yaml"]))
 def test_fuzz_rig_config(content, suffix):
     from rgbde.calib.rig_config import load_rig_config
@@ -579,7 +580,7 @@ mesh_values = st.sampled_from(["/etc/hostname", "../tet.obj", "sub/../tet.obj", 
                                "link.obj", "tet.obj/", "nope.obj"])
 
 
-@settings(max_examples=examples(80))
+@settings(max_examples=examples(160))
 @given(data=st.data())
 def test_fuzz_object_json(object_folder, data):
     info = json.loads((object_folder / "object.json").read_text())
@@ -646,7 +647,7 @@ def test_calibration_fixtures_read(calib_inputs):
     assert det[0].ok  # the board is found in the undamaged image
 
 
-@settings(max_examples=examples(100))
+@settings(max_examples=examples(200))
 @given(data=st.data())
 def test_fuzz_calibration_inputs(calib_inputs, data):
     name = data.draw(st.sampled_from(CALIB_FILES))
