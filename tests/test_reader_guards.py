@@ -385,6 +385,7 @@ def test_bad_shapes_and_attributes_of_a_sequence_are_input_errors(tmp_path, edit
     (_replace("ms_to_idx", np.zeros((2, 2), np.uint64)), ["/ms_to_idx must be 1-D"]),
     (_set_attr("/", "width", "wide"), ["attribute width must be one integer"]),
     (_set_attr("/", "height", -3), ["sensor size (attributes width, height) must be positive"]),
+    (_replace("t_offset", np.int64(2**63 - 10)), ["(t plus /t_offset) are not sorted or do not fit int64"]),
 ])
 def test_bad_shapes_and_attributes_of_a_dsec_file_are_input_errors(tmp_path, edit, words):
     """Before: TypeError ("only 0-dimensional arrays can be converted to Python scalars"), ValueError."""

@@ -116,6 +116,9 @@ class H5Events:
             self._ms_to_idx = idx
             t = g["t"]
             self._t_range = (self._abs(t[0]), self._abs(t[-1]) + 1) if self._n else (0, 0)
+            if not -(2**63) <= self._t_range[0] <= self._t_range[1] - 1 < 2**63 - 1:
+                raise InputError(self.path, f"event times {self._t_range[0]} .. {self._t_range[1] - 1} us (t plus "
+                                            "/t_offset) are not sorted or do not fit int64")
         if check:
             self.check()
 
