@@ -21,10 +21,9 @@ about the optical axis (``rgbde.learn.augment.DIHEDRAL``, label map
 
 Modes (``TEST_TIME_VIEWS``): ``none``; ``mirror`` (identity and left-right,
 2 passes); ``flip4`` (identity, left-right, upside-down and both, 4 passes);
-``d4`` (all eight symmetries of the square, 8 passes). Measured on 500 fresh
-event samples (seed 123), event round 10: bare 9.84 mm / 10.95 deg, mirror
-9.53 / 10.40, flip4 9.38 / 10.14; docs/training.md has the tables over three
-seeds.
+``d4`` (all eight symmetries of the square, 8 passes). On the event net flip4
+removes about 3 % of the translation and 6 % of the rotation error for four
+times the cost (measured tables: docs/history/training_rounds.md).
 
 A weights file asks for a mode in its metadata (``"test_time"``; set by
 ``rgbde test-time``); ``load_weights`` then returns the wrapped net, so
