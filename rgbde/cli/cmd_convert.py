@@ -20,8 +20,10 @@ def register(sub) -> None:
         "the event file given by --events to the format of OUT (.h5 DSEC-style, .txt RPG text, .npz the "
         "paper's fevents). Formats: docs/recordings.md.",
     )
-    p.add_argument("--kinect", type=Path, metavar="REC.mkv", help="Azure Kinect recording (k4arecorder .mkv)")
-    p.add_argument("--events", type=Path, required=True, metavar="EVENTS",
+    p.add_argument("--kinect", type=Path, metavar="REC.mkv",
+                   help="Azure Kinect recording (k4arecorder .mkv), or a folder `rgbde record` wrote (its "
+                        "events and rig are then the defaults of --events and --rig)")
+    p.add_argument("--events", type=Path, metavar="EVENTS",
                    help="event file: .aedat4 (DV), .h5 (DSEC-style), .txt (RPG 't x y p', seconds) or .npz")
     p.add_argument("--rig", type=Path, metavar="rig.json",
                    help="rig file: event camera, extrinsics, optional depth correction and sync (needed with --kinect)")
@@ -45,6 +47,13 @@ def run(args: argparse.Namespace) -> int:
     from rgbde.recordings.convert import convert_events, convert_recording
 
     quiet = args.json
+    from rgbde.live.record import is_recording, recording_inputs
+
+    if args.kinect is not None and is_recording(args.kinect):
+        rec = recording_inputs(args.kinect)
+        args.kinect, args.events, args.rig = rec["kinect"], args.events or rec["events"], args.rig or rec["rig"]
+    if args.events is None:
+        raise InputError("--events", "is needed (an event file), unless --kinect is a recording folder")
     if args.kinect is None and (args.rig is not None or args.poses is not None):
         raise InputError("--kinect", "--rig and --poses need --kinect (a sequence is built from a recording)")
     if args.kinect is not None and args.rig is None:

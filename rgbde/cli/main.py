@@ -8,7 +8,7 @@ import sys
 from rgbde.errors import RgbdeError
 
 # Sub-command modules; each has ``register(subparsers)`` and sets ``func``.
-COMMANDS = ("object", "render", "calibrate", "simulate", "convert", "inspect", "dataset", "train", "validate",
+COMMANDS = ("object", "render", "calibrate", "simulate", "convert", "record", "inspect", "dataset", "train", "validate",
             "export", "evaluate", "bench", "demo")
 
 
