@@ -10,9 +10,10 @@ import zlib
 
 #: What ``np.load`` raises for a damaged, truncated or empty .npy / .npz file (a damaged .npy
 #: header is parsed as a Python literal: SyntaxError, TokenError; a damaged .npz member fails to
-#: inflate: zlib.error). ``InputError`` is a ``ValueError`` too: re-raise it before catching these.
+#: inflate: zlib.error, or names a zip version or compression zipfile lacks: NotImplementedError).
+#: ``InputError`` is a ``ValueError`` too: re-raise it before catching these.
 NUMPY_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, SyntaxError,
-                     tokenize.TokenError)
+                     tokenize.TokenError, NotImplementedError)
 
 
 def exception_text(exc: BaseException) -> str:

@@ -460,3 +460,26 @@ def test_aedat4_packet_larger_than_the_file_is_refused_before_decoding(tmp_path,
     path.write_bytes(bytes(data))
     with raises_naming(path, f"the packet at byte {at} declares 4294967280 bytes"):
         read_aedat4_events(path)
+
+
+def test_eager_load_of_a_sequence_whose_meta_is_not_an_object(tmp_path):
+    """Before: TypeError ("'NoneType' object is not iterable") from copying meta before the checks."""
+    from rgbde.io import load_sequence
+
+    path = _edited(tmp_path, _set_attr("/", "meta", "null"))
+    for lazy in (True, False):
+        with raises_naming(path, "meta must be a dict, got NoneType"):
+            load_sequence(path, lazy=lazy)
+
+
+def test_npz_member_of_an_unknown_zip_version_is_named(tmp_path):
+    """Before: NotImplementedError ("zip file version 25.5") from zipfile."""
+    from rgbde.calib.io import load_events_file
+
+    path = tmp_path / "events.npz"
+    np.savez(path, np.array([[10, 1, 2, 1], [20, 3, 4, -1]]))
+    data = bytearray(path.read_bytes())
+    data[data.index(b"PK\x01\x02") + 6] = 0xFF  # the central directory's "version needed to extract": 25.5
+    path.write_bytes(bytes(data))
+    with raises_naming(path, "cannot be read as .npz", "zip file version"):
+        load_events_file(path)

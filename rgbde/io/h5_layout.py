@@ -436,6 +436,7 @@ def load_h5_sequence(path: str | os.PathLike, *, lazy: bool = True, check_events
             meta=_json_attr(f, "meta", path),
         )
         if not lazy:
+            seq.validate(path, check_events=False)  # shapes, kinds and meta before everything is read
             seq = seq.in_memory()
             handle.close()
         seq.validate(path, check_events=check_events)
