@@ -52,18 +52,27 @@ def _state(path):
 def test_two_epochs_equal_one_plus_resume_plus_one(data, tmp_path):
     cfg = tiny_config()
     straight = train("event", cfg, out=tmp_path / "a", data=data, progress=False)
-    first = train("event", cfg, out=tmp_path / "b", data=data, progress=False, stop_after_epochs=1)
+    seen = []  # train() hands the log rows to after_epoch and draws nothing itself
+    first = train("event", cfg, out=tmp_path / "b", data=data, progress=False, stop_after_epochs=1,
+                  after_epoch=lambda rows: seen.append([r["epoch"] for r in rows]))
     assert first.epochs_done == 1
-    second = train("event", cfg, out=tmp_path / "b", data=data, progress=False)
+    second = train("event", cfg, out=tmp_path / "b", data=data, progress=False,
+                   after_epoch=lambda rows: seen.append([r["epoch"] for r in rows]))
     assert second.epochs_done == 2
+    assert seen == [[1], [1, 2]]
+    assert not (tmp_path / "b" / "loss.png").exists()
     sa, sb = _state(tmp_path / "a"), _state(tmp_path / "b")
     for k, v in sa["model"].items():
         torch.testing.assert_close(sb["model"][k], v, atol=1e-6, rtol=0)
     for ra, rb in zip(straight.rows, second.rows):
         assert abs(ra["train_loss"] - rb["train_loss"]) < 1e-6 and abs(ra["val_loss"] - rb["val_loss"]) < 1e-6
     assert sb["optimiser"]["param_groups"][0]["lr"] == pytest.approx(1e-3 * 0.3 ** 2)
-    for name in ("log.csv", "loss.png", "best.pt", "best.safetensors", "run.json"):
+    for name in ("log.csv", "best.pt", "best.safetensors", "run.json"):
         assert (tmp_path / "b" / name).is_file()
+    from rgbde.cli.cmd_train import loss_png_writer  # what `rgbde train` passes as after_epoch
+
+    loss_png_writer("event", cfg, tmp_path / "b")(second.rows)
+    assert (tmp_path / "b" / "loss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len((tmp_path / "b" / "log.csv").read_text().strip().splitlines()) == 3
     # A finished run called again does nothing more.
     assert train("event", cfg, out=tmp_path / "b", data=data, progress=False).epochs_done == 2
@@ -233,6 +242,13 @@ def test_warm_start_from_weights_keeps_their_normalisation(data, tmp_path, capsy
             continue
         torch.testing.assert_close(end[k].float(), v.float(), atol=1e-6, rtol=0)
     assert float(end["tensor_max"]) == pytest.approx(float(start.tensor_max))
+    # At the config's lr the same epoch moves every trained parameter: train() steps the optimiser.
+    train("event", tiny_config(epochs=1, init_weights=str(weights)), out=tmp_path / "ft2", data=data, progress=False)
+    moved = _state(tmp_path / "ft2")["model"]
+    params = [k for k, _ in start.named_parameters()]
+    assert len(params) > 10
+    changes = {k: float((moved[k].float() - start.state_dict()[k].float()).abs().max()) for k in params}
+    assert min(changes.values()) > 1e-4, sorted(changes.items(), key=lambda kv: kv[1])[:3]
     from rgbde.cli.main import main
 
     assert main(["train", "event", "--data", str(data), "--out", str(tmp_path / "bad"),

@@ -9,7 +9,9 @@ from rgbde.cli.main import main
 from rgbde.io import load_sequence
 from rgbde.synth.sequence import SequenceConfig, simulate_sequence
 from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
-from rgbde.track.learned import CascadeTracker, OracleEventPredictor, OracleFramePredictor
+from rgbde.track.learned import CascadeTracker
+
+from oracles import OracleEventPredictor, OracleFramePredictor
 
 
 @pytest.fixture(scope="module")

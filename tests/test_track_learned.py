@@ -8,14 +8,10 @@ from rgbde.geometry import make_pose
 from rgbde.rig import default_rig
 from rgbde.synth.trajectory import random_trajectory
 from rgbde.track.base import Observation
-from rgbde.track.learned import (
-    CascadeTracker,
-    EventTracker,
-    FrameTracker,
-    OracleEventPredictor,
-    OracleFramePredictor,
-)
+from rgbde.track.learned import CascadeTracker, EventTracker, FrameTracker
 from rgbde.track.protocol import kept_frames, run_protocol
+
+from oracles import OracleEventPredictor, OracleFramePredictor
 
 RIG = default_rig()
 FPS = 30.0

@@ -104,7 +104,8 @@ def seq_path(tmp_path_factory):
 
 def oracle_cascade(seq, bias_t_m, bias_rotvec_rad):
     """The cascade with an exact event oracle and an RGB-D oracle that lands ``bias`` off the truth."""
-    from rgbde.track.learned import CascadeTracker, OracleEventPredictor, OracleFramePredictor
+    from oracles import OracleEventPredictor, OracleFramePredictor
+    from rgbde.track.learned import CascadeTracker
 
     t_us = np.asarray(seq.frame_t_us)
     frame = OracleFramePredictor(lambda i: apply_delta(seq.T_rgb_obj[i], bias_t_m, bias_rotvec_rad))

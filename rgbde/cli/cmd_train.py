@@ -44,8 +44,8 @@ def register(sub) -> None:
     p = sub.add_parser("train", help="train the event or RGB-D network",
                        description="Train with the paper's schedule (Adam, MSE, lr steps) or the cpu config. "
                                    "Validation every epoch, best checkpoint, exact resume after a kill, CSV log, "
-                                   "loss-curve PNG. Multi-process: torchrun --nproc_per_node=P -m rgbde.learn.train "
-                                   "with the same arguments.")
+                                   "loss-curve PNG. Multi-process: torchrun --nproc_per_node=P -m rgbde.cli.main "
+                                   "train with the same arguments.")
     add_arguments(p)
     p.set_defaults(func=run)
 
@@ -107,9 +107,20 @@ def run(args: argparse.Namespace) -> int:
         # An existing run is continued in place; --overwrite trains afresh beside it and swaps at the end.
         out = plan.folder(args.out) if args.overwrite else plan.in_place(args.out)
         result = train(args.kind, cfg, out=out, data=args.data, val_data=args.val, on_the_fly=args.on_the_fly,
-                       progress=not args.no_progress, stop_after_epochs=args.stop_after, object_ref=args.object)
+                       progress=not args.no_progress, stop_after_epochs=args.stop_after, object_ref=args.object,
+                       after_epoch=loss_png_writer(args.kind, cfg, out))
     print(f"{result.epochs_done} epochs; best validation loss {result.best_val_loss:.5f}; run in {args.out}")
     return 0
+
+
+def loss_png_writer(kind: str, cfg, out: Path):
+    """The ``after_epoch`` of ``rgbde train``: ``OUT/loss.png`` redrawn from the log rows after every epoch."""
+    from rgbde.viz.plots import loss_curve_plot
+
+    def write(rows: list[dict]) -> None:
+        loss_curve_plot(rows, Path(out) / "loss.png", title=f"{kind} net, {cfg.data_scale} config", loss=cfg.loss)
+
+    return write
 
 
 def run_precise_bn(args: argparse.Namespace) -> int:

@@ -34,7 +34,7 @@ from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE
 from rgbde.geometry import CameraModel, validate_pose
 from rgbde.io.atomic import check_can_write_file, commit_file, remove_path, temp_sibling
-from rgbde.io.sequence import (
+from rgbde.io.sequence_container import (
     EVENT_CHUNK,
     Sequence,
     check_camera,

@@ -42,7 +42,7 @@ from rgbde.geometry import (
     rotvec_translation_from_pose,
 )
 from rgbde.io.atomic import atomic_dir
-from rgbde.io.sequence import (
+from rgbde.io.sequence_container import (
     Sequence,
     check_depth_values,
     check_event_array,

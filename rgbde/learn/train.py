@@ -2,18 +2,19 @@
 
 The paper's schedule: Adam, lr 1e-3, batch 256, 40 epochs, lr x 0.3 every 8
 epochs, MSE on the normalised delta. Every epoch ends with a validation pass,
-a row of ``log.csv``, a new ``loss.png``, ``last.pt`` (everything needed to
+a row of ``log.csv``, ``last.pt`` (everything needed to
 continue: model, optimiser, scheduler, epoch, every RNG state) and, when the
 validation loss improves, ``best.pt`` and ``best.safetensors`` (the shippable
-weights). The ``.pt`` files hold no pickle (``rgbde.learn.checkpoint``:
+weights), then ``after_epoch(rows)`` (``rgbde train`` draws ``loss.png``
+there). The ``.pt`` files hold no pickle (``rgbde.learn.checkpoint``:
 safetensors and JSON, checksummed); a pickled one is refused. All files are
 written atomically. Running the same command again after a kill continues
 from ``last.pt`` exactly as if never stopped: the batch order of epoch ``e``
 depends only on ``(seed, e)``, dropout draws come from the saved torch RNG
 state.
 
-Multi-process: launch with ``torchrun --nproc_per_node=P -m rgbde.learn.train ...``
-(or the ``rgbde train`` entry point under torchrun); each process takes every
+Multi-process: launch with ``torchrun --nproc_per_node=P -m rgbde.cli.main train ...``
+(the ``rgbde train`` arguments); each process takes every
 P-th sample of the epoch's permutation and a batch of ``batch_size // P``;
 gradients are averaged by ``DistributedDataParallel`` (gloo on CPU, NCCL on
 CUDA). Rank 0 writes the files; each rank keeps its own RNG state file
@@ -37,6 +38,7 @@ import os
 import time
 import warnings
 from dataclasses import dataclass
+from typing import Callable
 from pathlib import Path
 
 import numpy as np
@@ -315,29 +317,6 @@ def _write_log(path: Path, rows: list[dict]) -> None:
                 w.writerow({k: r[k] for k in LOG_FIELDS})
 
 
-def plot_losses(rows: list[dict], path: Path, title: str, loss: str = "mse") -> None:
-    """Train and validation loss per epoch (log scale) into a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    e = [r["epoch"] for r in rows]
-    ax.plot(e, [r["train_loss"] for r in rows], "o-", label="train")
-    ax.plot(e, [r["val_loss"] for r in rows], "s-", label="validation")
-    ax.set_yscale("log")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel(f"{'MSE' if loss == 'mse' else 'mean error norm'} (normalised delta)")
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    with atomic_write_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-
-
 # ---------------------------------------------------------------- the run
 
 
@@ -396,7 +375,8 @@ def _split(n: int, val_fraction: float, group: int) -> tuple[np.ndarray, np.ndar
 
 def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val_data=None,
           on_the_fly: int | None = None, progress: bool = True, stop_after_epochs: int | None = None,
-          dist_: Dist | None = None, object_ref: str | None = None) -> RunResult:
+          dist_: Dist | None = None, object_ref: str | None = None,
+          after_epoch: Callable[[list[dict]], None] | None = None) -> RunResult:
     """Train ``kind`` with ``cfg``; files go to ``out``; continues a run found there.
 
     Args:
@@ -411,6 +391,10 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             the shards show (the weights record the data's object either way).
         stop_after_epochs: stop after this many epochs *of this call* (tests,
             time-boxed runs); the run stays resumable.
+        after_epoch: called on the main process with the log rows so far after
+            each epoch's checkpoint and ``log.csv`` are written (``rgbde train``
+            draws ``loss.png`` with ``rgbde.viz.plots.loss_curve_plot`` there:
+            this module returns data and draws nothing).
     """
     import torch
     from torch.utils.data import DataLoader
@@ -625,7 +609,8 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                                    "scheduler": scheduler.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
                                    "rows": rows, "rng": _rng_state(), "run": run_meta})
             _write_log(out / "log.csv", rows)
-            plot_losses(rows, out / "loss.png", f"{kind} net, {cfg.data_scale} config", cfg.loss)
+            if after_epoch is not None:
+                after_epoch(rows)
             print(f"epoch {epoch + 1}: train {row['train_loss']:.5f}  val {val_loss:.5f}  "
                   f"({t_mm:.1f} mm, {r_deg:.2f} deg)  {row['train_samples_per_s']:.1f} samples/s", flush=True)
         if dist_.world > 1:
@@ -689,19 +674,8 @@ def _check_data_config(found: dict, expected, where) -> None:
                                 f"regenerate it or pick the matching --config")
 
 
-def main(argv=None) -> int:
-    """``python -m rgbde.learn.train`` (for torchrun): the ``rgbde train`` arguments."""
-    import argparse
-
-    from rgbde.cli import cmd_train
-
-    parser = argparse.ArgumentParser(prog="python -m rgbde.learn.train")
-    cmd_train.add_arguments(parser)
-    args = parser.parse_args(argv)
-    return cmd_train.run(args)
-
-
 if __name__ == "__main__":
     import sys
 
-    sys.exit(main())
+    sys.exit("python -m rgbde.learn.train is gone: run `rgbde train ...` (under torchrun: "
+             "torchrun --nproc_per_node=P -m rgbde.cli.main train ...)")

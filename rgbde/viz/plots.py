@@ -33,6 +33,27 @@ def save_figure(fig, path: str | os.PathLike) -> Path:
     return path
 
 
+def loss_curve_plot(rows: list[dict], path: str | os.PathLike, *, title: str, loss: str = "mse") -> Path:
+    """Train and validation loss per epoch (log scale) into a PNG (``rgbde train``'s ``loss.png``).
+
+    ``rows``: ``log.csv``'s rows (``epoch``, ``train_loss``, ``val_loss``), as
+    ``rgbde.learn.train.train`` passes them to ``after_epoch``; ``loss``: the
+    config's loss (``mse`` or the mean error norm), for the axis label.
+    """
+    plt = agg_pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    e = [r["epoch"] for r in rows]
+    ax.plot(e, [r["train_loss"] for r in rows], "o-", label="train")
+    ax.plot(e, [r["val_loss"] for r in rows], "s-", label="validation")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel(f"{'MSE' if loss == 'mse' else 'mean error norm'} (normalised delta)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
+
+
 def error_vs_speed_plot(results, path: str | os.PathLike, *, bin_mm: float = 5.0) -> Path:
     """Median translation and rotation error per speed bin, one line per tracker (reset every frame).
 
