@@ -23,6 +23,7 @@ from rgbde.errors import NUMPY_READ_ERRORS, InputError, exception_text
 from rgbde.geometry import CameraModel, m_from_mm
 from rgbde.io.atomic import atomic_write_path
 from rgbde.io.paper_layout import as_timestamps_us, events_from_columns, events_from_paper, file_start, numpy_file_kind
+from rgbde.io.json_object import load_json_object
 from rgbde.io.sequence import pose_from_json
 
 
@@ -60,17 +61,9 @@ def _nan_to_none(x):
 
 
 def load_json(path: str | os.PathLike) -> dict:
-    """Read a JSON object; ``InputError`` naming the file when missing or malformed."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, RecursionError, json.JSONDecodeError, UnicodeDecodeError) as exc:  # RecursionError: nesting
-        raise InputError(path, f"not valid JSON ({exception_text(exc)})") from None
-    if not isinstance(data, dict):
-        raise InputError(path, "expected a JSON object")
-    return data
+    """Read a JSON object; ``InputError`` naming the file when missing or malformed
+    (``rgbde.io.json_object.load_json_object``)."""
+    return load_json_object(path)
 
 
 def camera_from_json(data: dict, *, where: str = "camera") -> CameraModel:

@@ -42,6 +42,7 @@ from rgbde.geometry import (
     rotvec_translation_from_pose,
 )
 from rgbde.io.atomic import atomic_dir
+from rgbde.io.json_object import load_json_object
 from rgbde.io.sequence_container import (
     Sequence,
     check_depth_values,
@@ -144,14 +145,8 @@ def load_npy(path: str | os.PathLike) -> np.ndarray:
 
 
 def load_json(path: str | os.PathLike) -> dict:
-    path = _require(Path(path))
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, RecursionError, json.JSONDecodeError) as exc:
-        raise InputError(path, f"cannot be read as JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise InputError(path, f"must hold a JSON object, holds {type(data).__name__}")
-    return data
+    """A paper-layout JSON object file (``camera.json``); missing, it is named as the layout's."""
+    return load_json_object(path, missing="missing: the paper layout needs this file")
 
 
 def _numeric(a: np.ndarray, where: Path, what: str) -> np.ndarray:

@@ -51,6 +51,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, compose, invert, validate_pose
 from rgbde.io.atomic import atomic_write_path, check_can_write_file
+from rgbde.io.json_object import load_json_object
 from rgbde.io.sequence import pose_from_json
 
 CAMERA_NAMES = ("rgb", "depth", "event")
@@ -215,13 +216,7 @@ def parse_rig(data: dict, *, source: str = "rig") -> RigFile:
 def load_rig_file(path: str | os.PathLike) -> RigFile:
     """Read a rig JSON file; every problem is an ``InputError`` naming it."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, RecursionError, json.JSONDecodeError) as exc:
-        raise InputError(path, f"is not valid JSON ({exc})") from None
-    return parse_rig(data, source=str(path))
+    return parse_rig(load_json_object(path), source=str(path))
 
 
 def rig_dict(*, event_camera: CameraModel, T_event_rgb: np.ndarray, rgb_camera: CameraModel | None = None,
