@@ -37,8 +37,16 @@ def register(sub) -> None:
                        description="Detect the board in every image (each image is reported: used, or rejected "
                                    "with the reason), fit the distortion model and report RMS, held-out RMS, "
                                    "per-view RMS and parameter standard deviations.")
-    q.add_argument("--images", required=True, action="append", metavar="GLOB",
+    q.add_argument("--images", action="append", metavar="GLOB",
                    help="image files (a quoted glob; may be given several times)")
+    q.add_argument("--events", type=Path, default=None, metavar="FILE",
+                   help="an event recording instead of images (cameras without frames): with --pattern")
+    q.add_argument("--pattern", choices=["blinking", "moving"], default=None,
+                   help="with --events: a board blinking on a screen, or a board moved by hand (docs/calibration.md)")
+    q.add_argument("--window-ms", type=arg_types.positive_float, default=15.0,
+                   help="--pattern moving: the window of events per board image [ms] (default 15)")
+    q.add_argument("--save-views", type=Path, default=None, metavar="DIR",
+                   help="with --events: write each view's board image to DIR/viewNNN.png (e.g. for calibrate rig)")
     _board_args(q)
     _model_args(q)
     q.add_argument("--folds", type=arg_types.int_at_least(2), default=None,
@@ -97,10 +105,16 @@ def register(sub) -> None:
                        description="delta = floor(t0_rgbd * fps) pairs (RGBD_i, E_{i+delta}); with frames and "
                                    "events, delta is also estimated by correlating the event rate with the "
                                    "RGB-D frame-difference energy, and the agreement reported.")
-    q.add_argument("--timestamps", required=True, type=Path, help="RGB-D frame timestamps [us] (.npy or text)")
+    q.add_argument("--imu", action="store_true",
+                   help="offset and drift of the clocks from the two IMUs: --kinect MKV and --events AEDAT4")
+    q.add_argument("--kinect", type=Path, default=None, help="--imu: the Kinect recording (.mkv with its IMU track)")
+    q.add_argument("--window-s", type=arg_types.positive_float, default=10.0,
+                   help="--imu: window for the local offsets that give the drift [s] (default 10)")
+    q.add_argument("--timestamps", type=Path, help="RGB-D frame timestamps [us] (.npy or text)")
     q.add_argument("--fps", type=arg_types.positive_float, default=30.0, help="RGB-D frame rate (default 30)")
     q.add_argument("--frames", default=None, help="RGB-D frames: .npy/.npz (N, H, W[, C]) or a quoted image glob")
-    q.add_argument("--events", type=Path, default=None, help="events .npz (x, y, t [us], p) or the paper's N x 4")
+    q.add_argument("--events", type=Path, default=None,
+                   help="events .npz (x, y, t [us], p) or the paper's N x 4; with --imu the DAVIS .aedat4")
     q.add_argument("--window-starts", type=Path, default=None,
                    help="DAVIS trigger times [us] (.npy); default: k / fps from 0 on the DAVIS clock")
     q.add_argument("--max-offset", type=arg_types.int_at_least(0), default=None, help="largest offset to try (frames)")
@@ -196,8 +210,43 @@ def _outputs(args, inputs: dict, *, report: bool = True, yaml: bool = True, extr
 
 
 def run_intrinsics(args: argparse.Namespace) -> int:
-    with _outputs(args, {"--images": args.images}) as (out, report, yaml):
-        return _intrinsics(args, out, report, yaml)
+    from rgbde.errors import InputError
+
+    if (args.images is None) == (args.events is None):
+        raise InputError("--images/--events", "give board images (--images) or an event recording (--events)")
+    if args.events is not None and args.pattern is None:
+        raise InputError("--pattern", "--events needs --pattern blinking or --pattern moving")
+    if args.events is None:
+        with _outputs(args, {"--images": args.images}) as (out, report, yaml):
+            return _intrinsics(args, out, report, yaml)
+    extra = [("--save-views", args.save_views)] if args.save_views is not None else []
+    with _outputs(args, {"--events": args.events}, extra=extra) as (out, report, yaml, *views):
+        return _intrinsics_events(args, out, report, yaml, views[0] if views else None)
+
+
+def _intrinsics_events(args, out: Path, report: Path | None, yaml: Path | None, views_dir: Path | None) -> int:
+    from rgbde.calib.event_patterns import calibrate_intrinsics_events
+    from rgbde.calib.io import save_json, write_opencv_yaml
+    from rgbde.calib.report import intrinsics_report
+
+    target = _target(args)
+    if views_dir is not None:
+        views_dir.mkdir(parents=True, exist_ok=True)
+    kwargs = {"window_ms": args.window_ms} if args.pattern == "moving" else {}
+    run, views = calibrate_intrinsics_events(args.events, args.pattern, target, model=args.model, folds=args.folds,
+                                             options=_options(args), min_views=args.min_views, save_views=views_dir,
+                                             **kwargs)
+    print(f"{len(views)} {args.pattern} board views made from the events of {args.events}")
+    _print_detections(run.detections, target)
+    _print_intrinsics(run.result)
+    d = run.to_dict()
+    d.update(events=str(args.events), pattern=args.pattern, event_views=[v.to_dict() for v in views])
+    save_json(out, d)
+    r = run.result
+    write_opencv_yaml(yaml, {"camera": r.camera}, prefix_names=False,
+                      scalars={"rms_px": r.rms_px, "heldout_rms_px": r.heldout_rms_px})
+    intrinsics_report(r, run.observations, report)
+    return 0
 
 
 def _intrinsics(args, out: Path, report: Path | None, yaml: Path | None) -> int:
@@ -394,6 +443,15 @@ def _depth(args, out: Path, report: Path | None, yaml: Path | None) -> int:
 
 
 def run_sync(args: argparse.Namespace) -> int:
+    from rgbde.errors import InputError
+
+    if args.imu:
+        if args.kinect is None or args.events is None:
+            raise InputError("--imu", "needs --kinect REC.mkv and --events REC.aedat4 (their IMU streams)")
+        with _outputs(args, {"--kinect": args.kinect, "--events": args.events}, yaml=False) as (out, report, _):
+            return _sync_imu(args, out, report)
+    if args.timestamps is None:
+        raise InputError("--timestamps", "required (or --imu with --kinect and --events)")
     with _outputs(args, {"--timestamps": args.timestamps, "--frames": args.frames, "--events": args.events, "--window-starts": args.window_starts}, yaml=False) as (out, report, yaml):
         return _sync(args, out, report, yaml)
 
@@ -429,6 +487,42 @@ def _sync(args, out: Path, report: Path | None, yaml: Path | None) -> int:
     save_json(out, res.to_dict())
     sync_report(res, energy, counts, report)
     return 0
+
+
+def _sync_imu(args, out: Path, report: Path | None) -> int:
+    from rgbde.calib.imu_sync import synchronise_imus
+    from rgbde.calib.io import save_json
+    from rgbde.recordings.imu_aedat4 import read_aedat4_imu
+    from rgbde.recordings.imu_kinect import read_kinect_imu
+
+    res = synchronise_imus(read_kinect_imu(args.kinect), read_aedat4_imu(args.events), window_s=args.window_s)
+    used = [w for w in res.windows if w.get("used")]
+    drift = "not measured" if res.drift_std_ppm is None else f"{res.drift_ppm:.2f} +- {res.drift_std_ppm:.2f} ppm"
+    print(f"IMU sync: t_davis = t_kinect + {res.offset_us:.1f} +- {res.offset_std_us:.1f} us + drift "
+          f"(t_kinect - {res.ref_kinect_us} us); drift {drift}; {len(used)} of {len(res.windows)} windows of "
+          f"{args.window_s:g} s used (global correlation {res.global_correlation:.4f})")
+    _print_warnings(res.warnings)
+    save_json(out, res.to_dict())
+    if report is not None:
+        _imu_sync_report(res, report)
+    return 0
+
+
+def _imu_sync_report(res, path: Path) -> None:
+    from rgbde.calib.report import _figure, _save
+
+    fig = _figure(7, 4.2)
+    ax = fig.add_subplot(1, 1, 1)
+    used = [w for w in res.windows if w.get("used")]
+    t = np.array([w["t_kinect_us"] for w in used]) * 1e-6
+    y = np.array([w["offset_us"] for w in used])
+    ax.errorbar(t, y - res.offset_us, yerr=[w["std_us"] for w in used], fmt="o", label="window offsets")
+    tt = np.linspace(t.min(), t.max(), 2) if t.size else np.zeros(0)
+    ax.plot(tt, res.davis_time_us(tt * 1e6) - tt * 1e6 - res.offset_us, label=f"fit: {res.drift_ppm:.2f} ppm")
+    ax.set_xlabel("Kinect device time [s]")
+    ax.set_ylabel(f"offset - {res.offset_us:.0f} [us]")
+    ax.legend()
+    _save(fig, path)
 
 
 def _load_frames(spec: str) -> np.ndarray:

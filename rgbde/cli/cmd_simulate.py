@@ -58,6 +58,47 @@ def register(sub) -> None:
                        help="output: a .h5 file (our layout) or a folder (the paper's layout)")
         q.set_defaults(func=run)
 
+    q = kinds.add_parser("calibration", help="a calibration recording with known truth: a board blinking on a "
+                                             "screen or moved by hand, events (aedat4), frames, both IMUs",
+                         description="A board shown to the RGB-D-E rig at known poses: events.aedat4 (events, APS "
+                                     "frames, DAVIS IMU), kinect.mkv (colour frames, Kinect IMU), rgb/ ir/ aps/ "
+                                     "images per view and truth.json (docs/calibration.md).")
+    q.add_argument("--pattern", choices=["blinking", "moving"], default="blinking", help="default blinking")
+    q.add_argument("--views", type=arg_types.count, default=20, help="board poses (default 20)")
+    q.add_argument("--seed", type=arg_types.seed, default=0, help="random seed")
+    q.add_argument("--board", default="6x4", metavar="COLSxROWS", help="inner corners (default 6x4)")
+    q.add_argument("--square", type=arg_types.positive_float, default=0.03, help="square size [m] (default 0.03)")
+    q.add_argument("--imu-seconds", type=arg_types.nonnegative_float, default=60.0,
+                   help="the rig waved by hand after the views, for the IMU sync [s] (default 60)")
+    q.add_argument("--offset-us", type=int, default=1_234_567,
+                   help="DAVIS clock - Kinect device clock at Kinect time 0 [us]")
+    q.add_argument("--drift-ppm", type=float, default=40.0, help="DAVIS clock drift against the Kinect's [ppm]")
+    q.add_argument("--rgb-scale", type=arg_types.positive_float, default=0.5,
+                   help="scale of the 1280x720 colour camera (default 0.5)")
+    q.add_argument("--no-noise", action="store_true", help="leave out the DAVIS white noise")
+    arg_types.add_overwrite(q, "OUT")
+    q.add_argument("--out", type=Path, required=True, help="output folder")
+    q.set_defaults(func=run_calibration)
+
+
+def run_calibration(args: argparse.Namespace) -> int:
+    from rgbde.calib.targets import parse_board
+    from rgbde.errors import InputError
+    from rgbde.io.outputs import OutputPlan
+    from rgbde.synth.calibration_recording import CalibrationRecordingConfig, simulate_calibration
+
+    board = parse_board(args.board, args.square)
+    if not hasattr(board, "cols"):
+        raise InputError("--board", "simulate calibration draws chessboards (COLSxROWS inner corners)")
+    config = CalibrationRecordingConfig(pattern=args.pattern, views=args.views, seed=args.seed, cols=board.cols,
+                                        rows=board.rows, square_m=board.square_m, imu_seconds=args.imu_seconds,
+                                        offset_us=args.offset_us, drift_ppm=args.drift_ppm, rgb_scale=args.rgb_scale,
+                                        noise=not args.no_noise)
+    with OutputPlan(inputs={}, overwrite=args.overwrite) as plan:
+        simulate_calibration(plan.folder(Path(args.out)), config)
+    print(f"wrote {args.out}")
+    return 0
+
 
 def run(args: argparse.Namespace) -> int:
     from rgbde.io.outputs import OutputPlan, check_fits
