@@ -128,8 +128,11 @@ def test_validate_under_realism_reports_it_and_refuses_an_unknown_mode():
 
     r = validate("frame", samples=4, seed=9, progress=False, realism="real")
     assert r["realism"] == "real" and r["samples"] == 4
-    clean = validate("frame", samples=4, seed=9, progress=False)
-    assert clean["zero_trans_err_mm"] != r["zero_trans_err_mm"] or clean["trans_err_mm"] != r["trans_err_mm"]
+    stored = validate("frame", samples=4, seed=9, progress=False)
+    assert stored["zero_trans_err_mm"] != r["zero_trans_err_mm"] or stored["trans_err_mm"] != r["trans_err_mm"]
+    # The shipped weights were trained without effects: "clean" is their stored config.
+    clean = validate("frame", samples=4, seed=9, progress=False, realism="clean")
+    assert clean["trans_err_mm"] == stored["trans_err_mm"] and clean["rot_err_deg"] == stored["rot_err_deg"]
     with pytest.raises(InputError):
         validate("frame", samples=4, seed=9, progress=False, realism="sometimes")
 

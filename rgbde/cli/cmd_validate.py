@@ -27,9 +27,10 @@ def register(sub) -> None:
     p.add_argument("--object", default=None, metavar="REF",
                    help="the object the weights were trained for: an embedded name or a folder with an object.json "
                         "(`rgbde object init`); default: the duck")
-    p.add_argument("--realism", choices=["clean", "real"], default="clean",
-                   help="real: the samples get the real-world effects of hand-held recordings (a 3D hand, a "
-                        "passer-by, flicker, sensor artifacts; docs/training.md) on top of the weights' data config")
+    p.add_argument("--realism", choices=["stored", "clean", "real"], default="stored",
+                   help="stored (default): the samples of the weights' own data config; real: with the real-world "
+                        "effects of hand-held recordings on top (a 3D hand, a passer-by, flicker, sensor artifacts; "
+                        "docs/training.md); clean: with those effects off")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     arg_types.add_overwrite(p, "the plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

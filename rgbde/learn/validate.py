@@ -18,6 +18,7 @@ shows where in the training distribution a net is weak.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -84,7 +85,7 @@ def breakdown_plot_path(plot: str | os.PathLike) -> Path:
 
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
              batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None,
-             breakdown: bool = False, object_ref: str | None = None, realism: str = "clean") -> dict:
+             breakdown: bool = False, object_ref: str | None = None, realism: str = "stored") -> dict:
     """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
 
     The samples show ``object_ref`` (``rgbde.assets.load_object``; default: the
@@ -100,9 +101,11 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     ``translation_mm`` and ``rotation_deg`` (true magnitudes) and the kind's
     ``info_factors``. The samples are the same with or without it. With
     ``plot`` as well, ``<plot stem>_breakdown.png`` draws the breakdown.
-    ``realism="real"`` draws the samples with the real-world effects of
-    ``registry.REALISM_OVERRIDES`` on top of the weights' data config (the
-    held-out check for hand-held recordings); ``"clean"`` uses the stored config.
+    ``realism``: ``"stored"`` draws the samples with the weights' own data
+    config; ``"real"`` with the real-world effects of
+    ``registry.REALISM_OVERRIDES`` on top of it (the held-out check for
+    hand-held recordings); ``"clean"`` with those effects off, whatever the
+    weights were trained on (so weights trained with and without them compare).
     """
     import torch
     from tqdm import tqdm
@@ -114,11 +117,15 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     spec = registry.kind_spec(kind)
     path = shipped_path(kind) if weights is None else weights
     model, meta = load_weights(path, kind=kind)
-    if realism not in ("clean", "real"):
-        raise InputError("--realism", f"expected clean or real, got {realism!r}")
+    if realism not in ("stored", "clean", "real"):
+        raise InputError("--realism", f"expected stored, clean or real, got {realism!r}")
     stored = dict(meta["data_config"])
+    effects = registry.REALISM_OVERRIDES[kind]
     if realism == "real":
-        stored.update(registry.REALISM_OVERRIDES[kind])
+        stored.update(effects)
+    elif realism == "clean":
+        fields = {f.name: f.default for f in dataclasses.fields(spec.load("config_class"))}
+        stored.update({k: fields[k] for k in effects})
     cfg = registry.config_from_dict(spec.load("config_class"), stored, where=f"{path} data_config")
     maker = SampleMaker(kind, cfg, seed, object_ref=object_ref)
     check_object(meta, maker.ctx.object_model, path)
