@@ -100,22 +100,23 @@ def test_repeated_mkv_reads_back_exactly(inputs):
 
 def test_record_then_convert_round_trip(inputs, tmp_path, capsys):
     port = free_port()
-    server = serve(inputs["events_file"], port)
+    server = serve(inputs["events_file"], port, "--speed", "0.5")  # 4 s of events: the 2 s MKV ends first
     out = tmp_path / "REC"
-    rc = main(["record", "--rig", str(inputs["rig"]), "--out", str(out), "--kinect", str(inputs["mkv6"]),
+    rc = main(["record", "--rig", str(inputs["rig"]), "--out", str(out), "--kinect", str(inputs["mkv60"]),
                "--events", f"tcp://127.0.0.1:{port}", "--json"])
     server.wait(timeout=30)
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["num_frames"] == 6 and summary["stopped"] == "kinect: ended"
+    assert summary["num_frames"] == 60 and summary["stopped"] == "kinect: ended"
     clock = json.loads((out / "clock.json").read_text())
-    assert clock["frame_device_t_us"] == [800_222 + k * PERIOD_US for k in range(6)]
-    assert clock["kinect"]["num_samples"] == 6 and clock["events"]["num_samples"] > 0
-    # The MKV holds the six captures, bit for bit; the AEDAT 4 file the events that arrived, in order.
-    src = list(KinectRecording(inputs["mkv6"]).captures(("color", "depth")))
-    got = list(KinectRecording(out / "kinect.mkv").captures(("color", "depth")))
-    assert [c.t_us for c in got] == [c.t_us for c in src]
-    assert all(np.array_equal(a.depth.image, b.depth.image) for a, b in zip(got, src))
+    assert clock["frame_device_t_us"] == [800_222 + k * PERIOD_US for k in range(60)]
+    assert clock["kinect"]["num_samples"] == 60 and clock["events"]["num_samples"] > 0
+    # The MKV holds the captures, bit for bit; the AEDAT 4 file the events that arrived, in order.
+    rec = KinectRecording(out / "kinect.mkv")
+    assert [c.t_us for c in rec.captures(("color", "depth"), decode=False)] == clock["frame_device_t_us"]
+    src = KinectRecording(inputs["mkv6"]).captures(("color", "depth"))
+    for a, b in zip(src, rec.captures(("color", "depth"))):
+        assert np.array_equal(a.color.image, b.color.image) and np.array_equal(a.depth.image, b.depth.image)
     recorded = Aedat4Events(out / "events.aedat4").window(0, 2**62)
     assert len(recorded) == summary["num_events"] == clock["num_events"] > 0
     np.testing.assert_array_equal(recorded, inputs["events"][:len(recorded)])
@@ -123,10 +124,11 @@ def test_record_then_convert_round_trip(inputs, tmp_path, capsys):
     rig = json.loads((out / "rig.json").read_text())
     assert rig["sync"] == {"offset_us": clock["frame_to_event_offset_us"]}
     seq_path = tmp_path / "seq.h5"
-    assert main(["convert", "--kinect", str(out), "--out", str(seq_path), "--json"]) == 0
+    assert main(["convert", "--kinect", str(out), "--max-frames", "4", "--out", str(seq_path), "--json"]) == 0
     with load_sequence(seq_path) as seq:
-        assert seq.num_frames == 6
-        np.testing.assert_array_equal(seq.frame_t_us, np.array(clock["frame_device_t_us"]) + rig["sync"]["offset_us"])
+        assert seq.num_frames == 4
+        np.testing.assert_array_equal(seq.frame_t_us,
+                                      np.array(clock["frame_device_t_us"][:4]) + rig["sync"]["offset_us"])
         assert seq.num_events == len(recorded)
 
 

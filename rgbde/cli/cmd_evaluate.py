@@ -53,8 +53,9 @@ def register(sub) -> None:
 
     q = sub.add_parser("track", help="track the object through one sequence",
                        description="Track the object through a sequence from its first ground-truth pose "
-                       "(no resets) and save the poses T_rgb_obj as (N, 4, 4) .npy.")
-    q.add_argument("--data", type=Path, required=True, help="sequence (.h5 or paper-layout folder)")
+                       "(no resets) and save the poses T_rgb_obj as (N, 4, 4) .npy; with --live, from live "
+                       "sources (--kinect, --events) as they arrive.")
+    q.add_argument("--data", type=Path, help="sequence (.h5 or paper-layout folder); not with --live")
     q.add_argument("--tracker", default="cascade", help=", ".join(TRACKERS))
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output .npy of poses")
     q.add_argument("--video", type=arg_types.mp4_file, default=None, help="also write an overlay MP4")
@@ -63,12 +64,16 @@ def register(sub) -> None:
                    help="replay the sequence at its recorded rate through the streaming tracker (event packets "
                         "and frames as they arrive); report dropped frames, latency percentiles and peak memory")
     q.add_argument("--speed", type=arg_types.positive_float, default=1.0,
-                   help="replay speed factor for --realtime (default 1)")
-    q.add_argument("--protocol", choices=["paper", "continuous"], default="paper",
-                   help="which events each frame is tracked with: paper (default), the 33 ms before it; "
-                        "continuous, every event since the previous tracked frame (33 ms pieces)")
+                   help="replay speed factor for --realtime, and of a file source with --live (default 1)")
+    q.add_argument("--protocol", choices=["paper", "continuous"], default=None,
+                   help="which events each frame is tracked with: paper (the default offline), the 33 ms before "
+                        "it; continuous (the default with --live), every event since the previous tracked frame "
+                        "(33 ms pieces)")
     q.add_argument("--json", action="store_true", help="print the summary as JSON")
     _weights_args(q)
+    from rgbde.cli.cmd_track import add_live_args
+
+    add_live_args(q)
     q.set_defaults(func=run_track)
 
 
@@ -189,6 +194,14 @@ def _write_outputs(paths: dict, summary: dict, results, sequences: dict, *, obje
 
 def run_track(args: argparse.Namespace) -> int:
     from rgbde.io.outputs import OutputPlan
+
+    args.protocol = args.protocol or ("continuous" if args.live else "paper")
+    if args.live:
+        from rgbde.cli.cmd_track import run_live
+
+        return run_live(args)
+    if args.data is None:
+        raise InputError("--data", "is needed (a sequence), or --live with --kinect and --events")
 
     with OutputPlan(inputs=_inputs(args), overwrite=args.overwrite) as plan:
         out = plan.file(args.out, "--out")

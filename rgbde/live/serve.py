@@ -24,7 +24,7 @@ from rgbde.geometry.conventions import s_from_us
 
 def serve_events(path, *, host: str = "127.0.0.1", port: int, speed: float = 1.0, packet_us: int = 1000,
                  stop_after_us: int | None = None, sensor_size: tuple[int, int] | None = None,
-                 client_timeout_s: float = 30.0, log=print, exit_process: bool = False) -> int:
+                 client_timeout_s: float = 300.0, log=print, exit_process: bool = False) -> int:
     """Serve the events of ``path`` to the first client; returns the number of events sent.
 
     ``exit_process``: end the process when done, without destroying the writer
@@ -57,15 +57,20 @@ def serve_events(path, *, host: str = "127.0.0.1", port: int, speed: float = 1.0
         time.sleep(0.005)
     sent = 0
     wall0 = time.perf_counter()
+    chunk_us = max(int(packet_us), 200_000)  # read the file in 200 ms windows, send it in packets
+    chunk, chunk_end = None, None
     for a in range(int(t0), int(t1) + 1, int(packet_us)):
         b = min(a + int(packet_us), int(t1) + 1)
+        if chunk is None or b > chunk_end:
+            chunk_end = min(a + chunk_us, int(t1) + 1)
+            chunk = np.asarray(source.window(a, chunk_end))
         delay = wall0 + s_from_us(b - t0) / speed - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-        ev = source.window(a, b)
-        if len(ev):
-            writer.writeEvents(dv_store(np.asarray(ev)))
-            sent += len(ev)
+        lo, hi = np.searchsorted(chunk["t"], [a, b], side="left")
+        if hi > lo:
+            writer.writeEvents(dv_store(chunk[lo:hi]))
+            sent += int(hi - lo)
         if writer.getClientCount() == 0:
             break
     while writer.getQueuedPacketCount() > 0 and writer.getClientCount() > 0:

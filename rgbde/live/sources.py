@@ -29,8 +29,10 @@ software ``NetworkReader``, e.g. DV's "Network TCP server" output, or
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import re
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -44,8 +46,8 @@ from rgbde.events import EVENT_DTYPE
 from rgbde.geometry.conventions import s_from_us
 from rgbde.live.clock import host_now_us
 
-#: How long an idle event reader sleeps between polls [s].
-POLL_S = 0.0005
+#: How long an idle event reader sleeps between polls [s] (shorter polls take the GIL from the tracker).
+POLL_S = 0.002
 
 
 @dataclass
@@ -59,6 +61,8 @@ class FramePacket:
     registered: bool = False
     host_t_us: int = 0  # arrival on the host clock, set by SourceThread
     ground_truth: np.ndarray | None = field(default=None, repr=False)  # (4, 4) T_rgb_obj where the source has it
+    raw: object | None = field(default=None, repr=False)  # the device's own capture (pyk4a), for libk4arecord
+    file_t_us: int | None = None  # a file source's Matroska time of the capture's last frame [us]
 
 
 @dataclass
@@ -130,6 +134,20 @@ def _sleep_until(due_s: float, stop: threading.Event) -> bool:
     return not stop.is_set()
 
 
+@contextlib.contextmanager
+def sigint_sets(flag: threading.Event):
+    """While inside, Ctrl-C (SIGINT) sets ``flag`` instead of raising in the middle of a write."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: flag.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+
 # --------------------------------------------------------------------------- Kinect
 
 
@@ -155,7 +173,6 @@ class KinectPlayback:
         self.realtime, self.speed = realtime, float(speed)
         self.max_frames, self.fail_after = max_frames, fail_after
         self.serial = self.recording.tags.get("K4A_DEVICE_SERIAL_NUMBER", "")
-        self.delivered_file_t_us: int | None = None  # Matroska time of the last capture delivered
 
     def packets(self, stop: threading.Event) -> Iterator[FramePacket]:
         wall0 = t0 = None
@@ -171,8 +188,8 @@ class KinectPlayback:
                 wall0, t0 = time.perf_counter(), cap.t_us
             if self.realtime and not _sleep_until(wall0 + s_from_us(cap.t_us - t0) / self.speed, stop):
                 return
-            self.delivered_file_t_us = max(cap.color.file_t_us, cap.depth.file_t_us)
-            yield FramePacket(n, int(cap.t_us), cap.color.image, cap.depth.image, registered=False)
+            yield FramePacket(n, int(cap.t_us), cap.color.image, cap.depth.image, registered=False,
+                              file_t_us=max(cap.color.file_t_us, cap.depth.file_t_us))
             n += 1
 
 
@@ -253,11 +270,33 @@ class KinectDevice:
             if cap.color is None or cap.depth is None:
                 continue
             rgb = np.ascontiguousarray(cap.color[:, :, 2::-1])
-            yield FramePacket(n, int(cap.color_timestamp_usec), rgb, m_from_mm(cap.depth).astype(np.float32))
+            yield FramePacket(n, int(cap.color_timestamp_usec), rgb, m_from_mm(cap.depth).astype(np.float32),
+                              raw=cap)
             n += 1
+
+    def record_to(self, path: Path):
+        """A libk4arecord writer of this device's captures (``write(packet)``, ``close()``)."""
+        return _K4aRecordWriter(self, path)
 
     def close(self) -> None:
         self.k4a.stop()
+
+
+class _K4aRecordWriter:
+    """The SDK's recorder (pyk4a ``PyK4ARecord``): the MKV k4arecorder would write."""
+
+    def __init__(self, device: KinectDevice, path: Path):
+        import pyk4a
+
+        self.record = pyk4a.PyK4ARecord(path=str(path), config=device.config, device=device.k4a)
+        self.record.create()
+
+    def write(self, packet: FramePacket) -> None:
+        self.record.write_capture(packet.raw)
+
+    def close(self) -> None:
+        self.record.flush()
+        self.record.close()
 
 
 def open_kinect(spec: str, **playback):
@@ -378,5 +417,5 @@ def open_event_source(spec: str, *, connect_timeout_s: float = 2.0) -> DvEventSo
 
 
 __all__ = ["DvEventSource", "EventPacket", "FramePacket", "KinectDevice", "KinectPlayback", "SequencePlayback",
-           "SourceEnd", "SourceThread", "dv_store", "events_from_dv", "open_event_source", "open_kinect",
+           "SourceEnd", "SourceThread", "dv_store", "sigint_sets", "events_from_dv", "open_event_source", "open_kinect",
            "pyk4a_problem"]
