@@ -92,3 +92,17 @@ def test_cli_events_intrinsics_and_errors(blinking, tmp_path):
     r = subprocess.run(base + ["--events", str(out / "events.aedat4"), "--out", str(tmp_path / "d.json")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--pattern" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_event_only_extrinsics_through_the_rig_adjustment(blinking, tmp_path):
+    from rgbde.calib.pipeline import calibrate_rig_files
+    from rgbde.geometry import rotation_error_deg, translation_error_m
+
+    out, truth = blinking
+    calibrate_intrinsics_events(out / "events.aedat4", "blinking", BOARD, model="k1k2", save_views=tmp_path)
+    run = calibrate_rig_files({"depth": str(out / "ir" / "view*.png"), "rgb": str(out / "rgb" / "view*.png"),
+                               "event": str(tmp_path / "view*.png")}, BOARD, reference="depth",
+                              models={"depth": "5", "rgb": "5", "event": "k1k2"})
+    T = run.rig.T("event", "rgb")
+    assert translation_error_m(T, np.array(truth["T_event_rgb"])) < 0.002  # 6 views; 20 views: 0.06 mm
+    assert rotation_error_deg(T, np.array(truth["T_event_rgb"])) < 0.5
