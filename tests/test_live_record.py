@@ -205,3 +205,35 @@ def test_rig_serial_that_does_not_match_is_refused(inputs, tmp_path, capsys):
         server.wait()
     err = capsys.readouterr().err
     assert "calibrated for kinect camera 000000000001" in err and "001514394512" in err
+
+
+def test_track_live_replays_a_recording_and_records_it_again(inputs, tmp_path, capsys):
+    """``rgbde track --live --kinect REC/``: the recording's MKV, rig and events replayed live; ``--record``
+    writes what the run took, and it reads back."""
+    port = free_port()
+    server = serve(inputs["events_file"], port, "--speed", "0.5")
+    rec = tmp_path / "REC"
+    assert main(["record", "--rig", str(inputs["rig"]), "--out", str(rec), "--kinect", str(inputs["mkv60"]),
+                 "--events", f"tcp://127.0.0.1:{port}", "--json"]) == 0
+    server.wait(timeout=30)
+    capsys.readouterr()
+    T_init = np.eye(4)
+    T_init[:3, 3] = (0.0, 0.0, 0.8)
+    np.save(tmp_path / "init.npy", T_init)
+    again = tmp_path / "REC2"
+    rc = main(["track", "--live", "--kinect", str(rec), "--init-pose", str(tmp_path / "init.npy"), "--threads", "1",
+               "--out", str(tmp_path / "poses.npy"), "--record", str(again), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    summary = json.loads(captured.out)
+    poses = np.load(tmp_path / "poses.npy")
+    assert len(poses) == summary["tracked"] >= 1 and np.array_equal(poses[0], T_init)
+    assert summary["clock_rule"] == "rig sync.offset_us"  # the offset record measured, from REC/rig.json
+    clock = json.loads((again / "clock.json").read_text())
+    assert clock["num_frames"] == summary["frames"] > 0
+    caps = list(KinectRecording(again / "kinect.mkv").captures(("color", "depth"), decode=False))
+    assert [c.t_us for c in caps] == clock["frame_device_t_us"]
+    original = Aedat4Events(rec / "events.aedat4").window(0, 2**62)
+    replayed = Aedat4Events(again / "events.aedat4").window(0, 2**62)
+    assert 0 < len(replayed) == clock["num_events"] <= len(original)
+    np.testing.assert_array_equal(replayed, original[:len(replayed)])

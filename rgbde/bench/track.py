@@ -15,6 +15,16 @@ the paths with a reset to ground truth before every frame. ICP is the peer;
 ``frame+icp`` and ``cascade+icp`` (the learned step, then a checked ICP
 correction) are timed on the fast path (``frame_icp_ms``, ``cascade_icp_ms``,
 with the share of frames whose correction was kept, ``..._accepted``).
+
+Live (``rgbde track --live``, docs/live.md): ``live_cascade_ms`` is the
+median step of the cascade through the streaming tracker with
+``--protocol continuous`` (every frame, as fast as it goes) and
+``live_latency_p90_ms`` the 90th percentile of arrival -> pose when the same
+sequence is replayed at its recorded rate (a producer thread, newest frame
+first, overtaken frames dropped: ``live_dropped``). ``live_levers`` times the
+cheaper live configurations the same way, with their failures at 30 fps:
+the event net without test-time view averaging (one pass instead of the
+file's), and 2 or 1 RGB-D iterations after the event net's guess.
 """
 
 from __future__ import annotations
@@ -132,5 +142,41 @@ def bench_track(repeats: int = 1, *, seconds: float = 1.0, seed: int = 7, backen
             dt = np.linalg.norm(a.T_est[:, :3, 3] - b.T_est[:, :3, 3], axis=1)
             out[f"{name}_path_max_diff_mm"] = float(mm_from_m(dt.max()))
         out["stages"] = {b: _stage_times(mem, 10, b) for b in backends}
+    if learned:
+        out.update(_live_times(mem))
     out["peak_rss_mb"] = peak_rss_mb()
+    return out
+
+
+def _live_times(mem) -> dict:
+    """``live_cascade_ms``, ``live_latency_p90_ms``, ``live_dropped`` and ``live_levers`` (module docstring)."""
+    from rgbde.learn.weights import load_weights, save_weights, shipped_path
+    from rgbde.track.evaluate import track_sequence
+    from rgbde.track.learned import CascadeTracker
+    from rgbde.track.predictors import load_event_predictor, load_frame_predictor
+    from rgbde.track.stream import replay
+
+    def cascade(event_weights=None, iterations=3):
+        return CascadeTracker(load_event_predictor(event_weights, mem.event_camera),
+                              load_frame_predictor(None, mem.rgb_camera), mem.rgb_camera, mem.T_event_rgb,
+                              iterations=iterations)
+
+    def step_ms(tracker) -> float:
+        return float(np.median(replay(tracker, mem, continuous=True).latency_ms[2:]))
+
+    out = {"live_cascade_ms": step_ms(cascade())}
+    rt = replay(cascade(), mem, realtime=True, continuous=True)
+    out["live_latency_p90_ms"] = float(np.percentile(rt.latency_ms[1:], 90)) if len(rt.latency_ms) > 1 else None
+    out["live_dropped"] = len(rt.dropped)
+    with tempfile.TemporaryDirectory() as d:
+        model, meta = load_weights(shipped_path("event"), kind="event", test_time=False)
+        meta = {k: v for k, v in meta.items() if k != "test_time"}
+        single = save_weights(Path(d) / "event_single_view.safetensors", model, meta)
+        levers = {}
+        for name, kwargs in (("single_view_event_net", {"event_weights": single}),
+                             ("rgbd_iterations_2", {"iterations": 2}), ("rgbd_iterations_1", {"iterations": 1}),
+                             ("single_view_and_iterations_2", {"event_weights": single, "iterations": 2})):
+            levers[name] = {"ms": step_ms(cascade(**kwargs)),
+                            "failures_30fps": int(track_sequence(cascade(**kwargs), mem).failures)}
+    out["live_levers"] = levers
     return out

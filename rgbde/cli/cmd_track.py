@@ -21,11 +21,13 @@ def add_live_args(q) -> None:
     g.add_argument("--live", action="store_true",
                    help="track from live sources (--kinect, --events) instead of --data; --protocol continuous "
                         "by default")
-    g.add_argument("--kinect", metavar="device|FILE.mkv|SEQ.h5",
+    g.add_argument("--kinect", metavar="device|FILE.mkv|SEQ.h5|REC/",
                    help="Kinect source: 'device' (pyk4a-bundle), FILE.mkv (replayed at its recorded rate through "
-                        "the same capture interface; needs --rig), or SEQ.h5, a sequence's frames at their rate "
-                        "(its ground truth can start the tracker)")
-    g.add_argument("--events", metavar="usb|tcp://HOST:PORT", help=EVENTS_HELP)
+                        "the same capture interface; needs --rig), SEQ.h5, a sequence's frames at their rate "
+                        "(its ground truth can start the tracker), or REC/, a folder `rgbde record` wrote "
+                        "(its MKV, rig and events replayed)")
+    g.add_argument("--events", metavar="usb|tcp://HOST:PORT|FILE",
+                   help=EVENTS_HELP + "; or an event file, replayed at its recorded rate")
     g.add_argument("--rig", type=Path, metavar="rig.json",
                    help="rig file (cameras, extrinsics, sync.offset_us); needed with a device or an MKV")
     g.add_argument("--init-pose", type=Path, metavar="POSE.npy",
@@ -67,8 +69,14 @@ def run_live(args: argparse.Namespace) -> int:
     from rgbde.live.sources import open_event_source, open_kinect
     from rgbde.live.track import SOCKET_SPEC, PoseSocket, Viewer, live_clock, track_live
 
+    from rgbde.live.record import is_recording, recording_inputs
+
     if args.data is not None:
         raise InputError("--data", "is not read with --live (the sources are --kinect and --events)")
+    if args.kinect is not None and is_recording(args.kinect):  # a recording folder, replayed live
+        rec = recording_inputs(args.kinect)
+        args.kinect, args.rig = str(rec["kinect"]), args.rig or rec["rig"]
+        args.events = args.events or str(rec["events"])
     for flag, value in (("--kinect", args.kinect), ("--events", args.events)):
         if value is None:
             raise InputError(flag, "is needed with --live")
@@ -100,7 +108,7 @@ def run_live(args: argparse.Namespace) -> int:
                 registration = registration_for(cameras.depth_camera, cameras.rgb_camera, cameras.T_rgb_depth)
                 correction = cameras.depth_correction
             tracker = _factory(args.tracker, args)(cameras)  # before connecting: the nets load in seconds
-            events = open_event_source(args.events)
+            events = open_event_source(args.events, speed=args.speed)
             if rig is not None:
                 check_rig_against(args.rig, rig_data, kinect, events)
             if tuple(events.sensor_size) != tuple(cameras.event_camera.size):

@@ -379,13 +379,63 @@ class DvEventSource:
         self.reader = None  # dv-processing closes the connection when the reader is let go
 
 
+class EventFilePlayback:
+    """An event file (anything ``rgbde.recordings.open_events`` reads) replayed at its recorded rate in packets
+    of ``packet_us``, through the same interface as a camera: a recording's events played back live."""
+
+    kind = "events"
+
+    def __init__(self, path: str | Path, *, speed: float = 1.0, packet_us: int = 1000,
+                 sensor_size: tuple[int, int] | None = None):
+        from rgbde.recordings.event_files import open_events
+
+        self.path = Path(path)
+        self.source = open_events(self.path, sensor_size=sensor_size)
+        size = getattr(self.source, "sensor_size", None) or sensor_size
+        if size is None:
+            raise InputError("--events", f"{path}: the file does not store its sensor size")
+        self.sensor_size = tuple(int(v) for v in size)
+        self.camera_name, self.description = "file", str(self.path)
+        self.speed, self.packet_us = float(speed), int(packet_us)
+
+    def _chunks(self) -> Iterator[np.ndarray]:
+        """The file's events in time order, in pieces: the file's own packets (streamed formats, which cannot
+        seek) or 200 ms windows."""
+        if hasattr(self.source, "packets"):
+            yield from self.source.packets()
+            return
+        t0, t1 = self.source.t_range
+        for a in range(int(t0), int(t1) + 1, 200_000):
+            yield np.asarray(self.source.window(a, a + 200_000))
+
+    def packets(self, stop: threading.Event) -> Iterator[EventPacket]:
+        wall0 = t0 = None
+        for chunk in self._chunks():
+            if not len(chunk):
+                continue
+            if t0 is None:
+                wall0, t0 = time.perf_counter(), int(chunk["t"][0])
+            edges = np.arange(int(chunk["t"][0]) - (int(chunk["t"][0]) - t0) % self.packet_us,
+                              int(chunk["t"][-1]) + self.packet_us + 1, self.packet_us)
+            cuts = np.searchsorted(chunk["t"], edges, side="left")
+            for b, lo, hi in zip(edges[1:], cuts[:-1], cuts[1:]):
+                if hi == lo:
+                    continue
+                if not _sleep_until(wall0 + s_from_us(int(b) - t0) / self.speed, stop):
+                    return
+                yield EventPacket(np.ascontiguousarray(chunk[lo:hi]))
+
+
 _TCP = re.compile(r"^tcp://(?P<host>[^:/\s]+):(?P<port>\d{1,5})$")
 
 
-def open_event_source(spec: str, *, connect_timeout_s: float = 2.0) -> DvEventSource:
-    """``usb`` | ``usb:SERIAL`` | ``tcp://HOST:PORT`` -> a ``DvEventSource`` (``--events``)."""
+def open_event_source(spec: str, *, connect_timeout_s: float = 2.0, speed: float = 1.0):
+    """``usb`` | ``usb:SERIAL`` | ``tcp://HOST:PORT`` -> a ``DvEventSource``; an event file -> an
+    ``EventFilePlayback`` at ``speed`` (``--events``)."""
     import dv_processing as dv
 
+    if "://" not in spec and not spec.startswith("usb") and Path(spec).is_file():
+        return EventFilePlayback(spec, speed=speed)
     m = _TCP.match(spec)
     if m:
         host, port = m["host"], int(m["port"])
@@ -413,9 +463,10 @@ def open_event_source(spec: str, *, connect_timeout_s: float = 2.0) -> DvEventSo
             raise InputError("--events", f"{spec}: cannot open {which} ({exception_text(exc).split(' [', 1)[0]}); "
                                          "is one attached?") from None
         return DvEventSource(reader, spec)
-    raise InputError("--events", f"unknown event source {spec!r}; expected usb, usb:SERIAL or tcp://HOST:PORT")
+    raise InputError("--events", f"unknown event source {spec!r}; expected usb, usb:SERIAL, tcp://HOST:PORT or "
+                                 "an event file")
 
 
-__all__ = ["DvEventSource", "EventPacket", "FramePacket", "KinectDevice", "KinectPlayback", "SequencePlayback",
+__all__ = ["DvEventSource", "EventFilePlayback", "EventPacket", "FramePacket", "KinectDevice", "KinectPlayback", "SequencePlayback",
            "SourceEnd", "SourceThread", "dv_store", "sigint_sets", "events_from_dv", "open_event_source", "open_kinect",
            "pyk4a_problem"]
