@@ -237,3 +237,15 @@ def test_track_live_replays_a_recording_and_records_it_again(inputs, tmp_path, c
     replayed = Aedat4Events(again / "events.aedat4").window(0, 2**62)
     assert 0 < len(replayed) == clock["num_events"] <= len(original)
     np.testing.assert_array_equal(replayed, original[:len(replayed)])
+
+
+def test_event_file_playback_delivers_the_file_in_packets(inputs):
+    import threading
+
+    from rgbde.live.sources import EventFilePlayback
+
+    p = EventFilePlayback(inputs["events_file"], speed=50.0, packet_us=2000)
+    p.t_align_us = int(inputs["events"]["t"][0]) + 1_500_000  # the first 1.5 s at once, the rest at 50x
+    packets = [x.events for x in p.packets(threading.Event())]
+    np.testing.assert_array_equal(np.concatenate(packets), inputs["events"])
+    assert all(np.ptp(e["t"]) < 2000 for e in packets) and p.sensor_size == (346, 260)

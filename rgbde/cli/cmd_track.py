@@ -109,6 +109,10 @@ def run_live(args: argparse.Namespace) -> int:
                 correction = cameras.depth_correction
             tracker = _factory(args.tracker, args)(cameras)  # before connecting: the nets load in seconds
             events = open_event_source(args.events, speed=args.speed)
+            if hasattr(events, "t_align_us") and kinect.kind == "kinect" and rig.sync.offset_us is not None:
+                # two files replayed together: start the events at the first frame's event time
+                first = next(kinect.recording.captures(("color", "depth"), decode=False))
+                events.t_align_us = int(first.t_us) + rig.sync.offset_us
             if rig is not None:
                 check_rig_against(args.rig, rig_data, kinect, events)
             if tuple(events.sensor_size) != tuple(cameras.event_camera.size):

@@ -397,6 +397,7 @@ class EventFilePlayback:
         self.sensor_size = tuple(int(v) for v in size)
         self.camera_name, self.description = "file", str(self.path)
         self.speed, self.packet_us = float(speed), int(packet_us)
+        self.t_align_us: int | None = None  # the event time played at the start (earlier events: at once)
 
     def _chunks(self) -> Iterator[np.ndarray]:
         """The file's events in time order, in pieces: the file's own packets (streamed formats, which cannot
@@ -414,8 +415,8 @@ class EventFilePlayback:
             if not len(chunk):
                 continue
             if t0 is None:
-                wall0, t0 = time.perf_counter(), int(chunk["t"][0])
-            edges = np.arange(int(chunk["t"][0]) - (int(chunk["t"][0]) - t0) % self.packet_us,
+                wall0, t0 = time.perf_counter(), int(chunk["t"][0]) if self.t_align_us is None else self.t_align_us
+            edges = np.arange(int(chunk["t"][0]) - (int(chunk["t"][0]) - t0) % self.packet_us,  # on t0's grid
                               int(chunk["t"][-1]) + self.packet_us + 1, self.packet_us)
             cuts = np.searchsorted(chunk["t"], edges, side="left")
             for b, lo, hi in zip(edges[1:], cuts[:-1], cuts[1:]):
