@@ -23,6 +23,7 @@ from rgbde.events.array import make_events
 from rgbde.events.noise import NoiseParams, noise_events
 from rgbde.events.simulator import EventSimulator, simulate_to_tensor
 from rgbde.events.spike_tensor import spike_tensor
+from rgbde.geometry.conventions import US_PER_MS, s_from_ms
 
 WIDTH, HEIGHT, BINS, WINDOW_US = 346, 260, 9, 33_333
 
@@ -80,13 +81,14 @@ def _simulator_fps(frames: np.ndarray, fused: bool, repeats: int) -> tuple[float
         n_events[0] = 0
         for k in range(1, len(frames)):
             if fused:
-                n_events[0] += sim.step_to_tensor(frames[k], 1000 * k, tensor, t0_us=0, window_us=1000 * len(frames))
+                n_events[0] += sim.step_to_tensor(frames[k], US_PER_MS * k, tensor, t0_us=0,
+                                                  window_us=US_PER_MS * len(frames))
             else:
-                n_events[0] += len(sim.step(frames[k], 1000 * k))
+                n_events[0] += len(sim.step(frames[k], US_PER_MS * k))
 
     ms = median_ms(run, repeats)
     steps = len(frames) - 1
-    return steps / (ms * 1e-3), n_events[0] / steps
+    return steps / float(s_from_ms(ms)), n_events[0] / steps
 
 
 def _sample_150_ms(rng: np.random.Generator, repeats: int) -> float:

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from rgbde.geometry import CameraModel, box_crop, flip_cv_gl, make_pose, matrix_from_rotvec
+from rgbde.geometry.conventions import ms_from_s, rad_from_deg
 
 #: DAVIS346-like event camera and 1280x720 colour camera (pinhole) [px].
 EVENT_CAMERA = CameraModel(width=346, height=260, fx=300.0, fy=300.0, cx=172.5, cy=129.5)
@@ -65,7 +66,7 @@ def bench_render(repeats: int = 50, warmup: int = 5) -> dict:
             [lambda: renderer.render(duck.mesh, T, camera, background=bg),
              lambda: unculled.render(duck.mesh, T, camera, background=bg)], repeats, warmup)
         rows.append(_row(name, camera, bg is not None, times)
-                    | {"all_triangles_median_ms": float(np.median(all_triangles) * 1e3)})
+                    | {"all_triangles_median_ms": float(ms_from_s(np.median(all_triangles)))})
     unculled.release()
     return {
         "gl_renderer": renderer.gl_renderer,
@@ -80,7 +81,7 @@ def bench_render(repeats: int = 50, warmup: int = 5) -> dict:
 def bench_pose() -> np.ndarray:
     """(4, 4) T_cam_obj of the benchmark: the duck upright (its +y up), turned 30 deg."""
     upright = matrix_from_rotvec([np.pi, 0.0, 0.0])  # object y up -> camera y down
-    turn = matrix_from_rotvec([0.0, np.deg2rad(30.0), 0.0])
+    turn = matrix_from_rotvec([0.0, rad_from_deg(30.0), 0.0])
     return make_pose(turn @ upright, [0.0, 0.0, OBJECT_Z_M])
 
 
@@ -116,8 +117,8 @@ def _row(case: str, camera: CameraModel, background: bool, times_s: np.ndarray) 
         "width": camera.width,
         "height": camera.height,
         "background": background,
-        "median_ms": float(np.median(times_s) * 1e3),
-        "p90_ms": float(np.percentile(times_s, 90) * 1e3),
+        "median_ms": float(ms_from_s(np.median(times_s))),
+        "p90_ms": float(ms_from_s(np.percentile(times_s, 90))),
     }
 
 

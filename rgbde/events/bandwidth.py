@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from rgbde.errors import InputError
+from rgbde.geometry.conventions import S_PER_US
 
 
 class PhotoreceptorLowPass:
@@ -47,7 +48,7 @@ class PhotoreceptorLowPass:
         if self._state is None:
             self._state, self._t_us = log, int(t_us)
             return frame.astype(np.float32)
-        dt_s = (int(t_us) - self._t_us) * 1e-6
+        dt_s = (int(t_us) - self._t_us) * S_PER_US
         if dt_s < 0:
             raise InputError("t_us", f"times must not decrease: {t_us} after {self._t_us}")
         f_c = self.cutoff_hz * np.clip(frame / self.reference_intensity, self.floor, 1.0)

@@ -30,6 +30,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.events.array import EVENT_DTYPE, validate_events
 from rgbde.events.simulator import as_time_us
+from rgbde.geometry.conventions import S_PER_US
 
 DAVIS346_WIDTH, DAVIS346_HEIGHT = 346, 260
 
@@ -135,7 +136,7 @@ def _hot_pixel_events(t0, t1, width, height, rng, params) -> np.ndarray:
     where = rng if params.hot_pixel_seed is None else np.random.default_rng(int(params.hot_pixel_seed))
     flat = where.choice(width * height, size=min(n_hot, width * height), replace=False)
     polarity = where.choice(np.array([1, -1], dtype=np.int8), size=flat.size)
-    counts = rng.poisson(params.hot_pixel_rate_hz * (t1 - t0) * 1e-6, size=flat.size)
+    counts = rng.poisson(params.hot_pixel_rate_hz * (t1 - t0) * S_PER_US, size=flat.size)
     which = np.repeat(np.arange(flat.size), counts)
     ev = np.empty(which.size, dtype=EVENT_DTYPE)
     ev["x"], ev["y"] = flat[which] % width, flat[which] // width
@@ -147,7 +148,7 @@ def _hot_pixel_events(t0, t1, width, height, rng, params) -> np.ndarray:
 def _leak_events(t0, t1, width, height, rng, params) -> np.ndarray:
     if params.leak_rate_hz == 0:
         return np.zeros(0, dtype=EVENT_DTYPE)
-    n = int(rng.poisson(params.leak_rate_hz * (t1 - t0) * 1e-6 * width * height))
+    n = int(rng.poisson(params.leak_rate_hz * (t1 - t0) * S_PER_US * width * height))
     ev = np.empty(n, dtype=EVENT_DTYPE)
     ev["x"] = rng.integers(0, width, n)
     ev["y"] = rng.integers(0, height, n)

@@ -17,6 +17,12 @@ CV_GL_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 
 MM_PER_M = 1000.0
 US_PER_S = 1_000_000
+US_PER_MS = 1000
+#: The factor of ``t_us * S_PER_US``: seconds from microseconds by multiplication, as
+#: the simulators have always computed it. It may differ from ``s_from_us(t_us)`` (a
+#: division) in the last bit; the simulators keep it so that their output stays
+#: bit-identical. New code uses ``s_from_us``.
+S_PER_US = 1e-6
 
 
 def flip_cv_gl(T):
@@ -73,6 +79,11 @@ def us_from_ns(t_ns):
 def s_from_us(t_us):
     """Integer microseconds -> seconds (float64)."""
     return np.asarray(t_us, dtype=np.float64) / US_PER_S
+
+
+def ms_from_us(t_us):
+    """Microseconds -> milliseconds (float64; for people: labels, reports)."""
+    return np.asarray(t_us, dtype=np.float64) / 1e3
 
 
 def ms_from_s(t_s):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rgbde.geometry.conventions import deg_from_rad
 from rgbde.geometry.rotations import rotation_angle
 
 
@@ -27,4 +28,4 @@ def rotation_error_deg(T_est: np.ndarray, T_gt: np.ndarray) -> np.ndarray:
     """
     R_est = np.asarray(T_est, dtype=np.float64)[..., :3, :3]
     R_gt = np.asarray(T_gt, dtype=np.float64)[..., :3, :3]
-    return np.rad2deg(rotation_angle(np.swapaxes(R_est, -1, -2) @ R_gt))
+    return deg_from_rad(rotation_angle(np.swapaxes(R_est, -1, -2) @ R_gt))

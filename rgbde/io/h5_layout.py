@@ -33,6 +33,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE
 from rgbde.geometry import CameraModel, validate_pose
+from rgbde.geometry.conventions import US_PER_MS
 from rgbde.io.atomic import check_can_write_file, commit_file, remove_path, temp_sibling
 from rgbde.io.sequence_container import (
     EVENT_CHUNK,
@@ -52,7 +53,6 @@ COMPRESSIONS = ("gzip", "lzf", None)
 #: window of a busy scene, and small enough for HDF5's 1 MiB chunk cache. The
 #: writer buffers packets into whole chunks so no compressed chunk is rewritten.
 H5_EVENT_CHUNK = 1 << 15
-US_PER_MS = 1000
 
 
 # --------------------------------------------------------------------------- the index

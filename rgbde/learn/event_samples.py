@@ -43,11 +43,12 @@ import numpy as np
 
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, CropWindow, box_crop, make_pose, matrix_from_rotvec
+from rgbde.geometry.conventions import S_PER_US, US_PER_S, deg_from_rad, rad_from_deg
 from rgbde.geometry.delta import apply_delta
 
 #: The kind's label ranges (see ``rgbde.learn.registry``).
 TRANS_RANGE_M = 0.04
-ROT_RANGE_RAD = math.radians(35.0)
+ROT_RANGE_RAD = float(rad_from_deg(35.0))
 
 
 @dataclass(frozen=True)
@@ -152,7 +153,7 @@ def sample_pose_change(rng: np.random.Generator, cfg: EventDataConfig) -> PoseCh
     t_dir = sphere_direction(rng)
     r_dir = sphere_direction(rng)
     t_mag = rng.uniform(0.0, cfg.max_translation_m)
-    r_mag = math.radians(rng.uniform(0.0, cfg.max_rotation_deg))
+    r_mag = rad_from_deg(rng.uniform(0.0, cfg.max_rotation_deg))
     return PoseChange(make_pose(R, np.array([0.0, 0.0, d])), t_dir * t_mag, r_dir * r_mag, float(d))
 
 
@@ -284,7 +285,7 @@ def generate_event_sample(rng: np.random.Generator, cfg: EventDataConfig, ctx, *
         sample["info"] = {
             "distance_m": change.distance_m,
             "translation_m": float(np.linalg.norm(change.t_d)),
-            "rotation_deg": math.degrees(float(np.linalg.norm(change.rotvec_d))),
+            "rotation_deg": float(deg_from_rad(np.linalg.norm(change.rotvec_d))),
             "contrast": contrast,
             "ambient": ambient,
             "renders": renders,
@@ -314,14 +315,14 @@ class _SampleEffects:
     def extras(self, T_cam_obj: np.ndarray, t_us: int) -> list:
         out = [] if self.hand is None else self.hand.extras(T_cam_obj)
         if self.distractor is not None:
-            out.append((self.distractor_mesh, self.distractor.pose_rgb(t_us * 1e-6)))
+            out.append((self.distractor_mesh, self.distractor.pose_rgb(t_us * S_PER_US)))
         return out
 
     def render_times(self, times: np.ndarray, window_us: int, camera) -> np.ndarray:
         """Add render times so the passer-by moves at most one pixel between renders."""
         if self.distractor is None:
             return times
-        px = abs(self.distractor.speed_m_s) * camera.fx / self.distractor.depth_m * window_us * 1e-6
+        px = abs(self.distractor.speed_m_s) * camera.fx / self.distractor.depth_m * window_us * S_PER_US
         grid = np.rint(np.linspace(0, window_us, int(math.ceil(px)) + 1)).astype(np.int64)
         return np.unique(np.concatenate([times, grid]))
 
@@ -338,12 +339,12 @@ class _SampleEffects:
             return frames, times
         from rgbde.synth.real_scene import interpolated_luminance
 
-        spacing = self.flicker.sample_spacing_s() * 1e6
+        spacing = self.flicker.sample_spacing_s() * US_PER_S
         t0, t1 = int(times[0]), int(times[-1])
         grid = np.rint(np.linspace(t0, t1, int(math.ceil((t1 - t0) / spacing)) + 1)).astype(np.int64)
         samples = np.unique(np.concatenate([times, grid]))
         lum = dict(zip((int(t) for t in times), frames))
-        out = [interpolated_luminance(lum, times, int(t)) * np.float32(self.flicker.gain(t * 1e-6))
+        out = [interpolated_luminance(lum, times, int(t)) * np.float32(self.flicker.gain(t * S_PER_US))
                for t in samples]
         return out, samples
 
@@ -375,7 +376,7 @@ def _draw_effects(rng: np.random.Generator, cfg: EventDataConfig, ctx, change: P
         width = float(rng.uniform(0.15, 0.5))
         # Its edge crosses the object's line of sight during the window.
         x_mid = float(rng.uniform(-0.5, 0.5)) * width
-        t_mid = 0.5 * cfg.window_us * 1e-6
+        t_mid = 0.5 * cfg.window_us * S_PER_US
         photo = ctx.photos[int(rng.integers(len(ctx.photos)))]
         fx.distractor = Distractor(t_mid, x_mid, speed, float(rng.uniform(-0.1, 0.1)), depth, width, 1.7)
         fx.distractor_mesh = rectangle_mesh(width, 1.7, photo)

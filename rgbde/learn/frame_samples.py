@@ -43,6 +43,7 @@ import numpy as np
 
 from rgbde.errors import InputError, check_shape
 from rgbde.geometry import apply_delta, box_crop, crop_resize, delta_between, make_pose
+from rgbde.geometry.conventions import deg_from_rad, rad_from_deg
 from rgbde.geometry.crop import CropWindow
 
 #: Relative depth [m] given to pixels with no depth measurement (see module docstring).
@@ -111,11 +112,11 @@ class FrameDataConfig:
 
     input_size: int = 184
     trans_range_m: float = 0.02
-    rot_range_rad: float = math.radians(20.0)
+    rot_range_rad: float = float(rad_from_deg(20.0))
     radius_range_m: tuple[float, float] = (0.4, 1.0)
     background_gap_m: tuple[float, float] = (0.05, 0.8)
     ambient_range: tuple[float, float] = (0.2, 0.9)
-    light_cone_rad: float = math.radians(60.0)
+    light_cone_rad: float = float(rad_from_deg(60.0))
     occluder_prob: float = 0.5
     hsv_prob: float = 0.5
     hue_jitter_deg: float = 5.0
@@ -451,7 +452,7 @@ def _hand_occluder(rng: np.random.Generator, size: int, z_front_m: float):
         length = rng.uniform(0.15, 0.35) * size
         width = rng.uniform(0.025, 0.05) * size
         fx, fy = cx + (ax + 0.4 * length) * math.cos(fa), cy + (ay + 0.4 * length) * math.sin(fa)
-        cv2.ellipse(mask, (int(fx), int(fy)), (int(length / 2), int(width)), math.degrees(fa), 0, 360, 1, -1)
+        cv2.ellipse(mask, (int(fx), int(fy)), (int(length / 2), int(width)), float(deg_from_rad(fa)), 0, 360, 1, -1)
     # Skin tone in HSV (OpenCV: H in [0, 180)), with a shading gradient.
     hsv = np.array([[[rng.uniform(3, 14), rng.uniform(50, 150), rng.uniform(80, 240)]]], dtype=np.float32)
     base = cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2RGB)[0, 0].astype(np.float32) / 255.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbde.geometry import matrix_from_rotvec, rotation_error_deg
+from rgbde.geometry import matrix_from_rotvec, mm_from_m, rotation_error_deg
 
 
 def delta_errors(pred: np.ndarray, label: np.ndarray, trans_range_m: float, rot_range_rad: float
@@ -16,7 +16,7 @@ def delta_errors(pred: np.ndarray, label: np.ndarray, trans_range_m: float, rot_
     """
     pred = np.asarray(pred, dtype=np.float64).reshape(-1, 6)
     label = np.asarray(label, dtype=np.float64).reshape(-1, 6)
-    trans_mm = np.linalg.norm((pred[:, :3] - label[:, :3]) * trans_range_m, axis=1) * 1000.0
+    trans_mm = mm_from_m(np.linalg.norm((pred[:, :3] - label[:, :3]) * trans_range_m, axis=1))
     R_pred = matrix_from_rotvec(pred[:, 3:] * rot_range_rad)
     R_gt = matrix_from_rotvec(label[:, 3:] * rot_range_rad)
     return trans_mm, rotation_error_deg(R_pred, R_gt)

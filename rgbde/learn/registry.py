@@ -30,13 +30,13 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import json
-import math
 import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from rgbde.errors import InputError
+from rgbde.geometry.conventions import rad_from_deg
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ KINDS: dict[str, KindSpec] = {
         network="rgbde.learn.event_net:EventNet",
         input_keys=("spikes",),
         trans_range_m=0.04,
-        rot_range_rad=math.radians(35.0),
+        rot_range_rad=float(rad_from_deg(35.0)),
         samples_per_background=10,
         draw_background="rgbde.learn.event_samples:draw_background",
         info_factors=("distance_m", "contrast", "ambient", "renders"),
@@ -87,7 +87,7 @@ KINDS: dict[str, KindSpec] = {
         network="rgbde.learn.frame_net:FrameNet",
         input_keys=("a", "b"),
         trans_range_m=0.02,
-        rot_range_rad=math.radians(20.0),
+        rot_range_rad=float(rad_from_deg(20.0)),
     ),
 }
 

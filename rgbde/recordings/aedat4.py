@@ -35,6 +35,7 @@ import numpy as np
 
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE
+from rgbde.geometry.conventions import s_from_us
 from rgbde.recordings.event_stream import PacketChecker, StreamedEventSource
 
 MAGIC = b"#!AER-DAT4.0"
@@ -330,7 +331,7 @@ def summarise_aedat4(path: str | os.PathLike) -> dict:
                 _span(d, t, t)
     for d in info.values():
         if d["type"] == "events" and d["t_first_us"] is not None and d["t_last_us"] > d["t_first_us"]:
-            d["rate_per_s"] = d["count"] / ((d["t_last_us"] - d["t_first_us"]) / 1e6)
+            d["rate_per_s"] = d["count"] / float(s_from_us(d["t_last_us"] - d["t_first_us"]))
     return {"format": "aedat4", "path": str(path), "size_bytes": path.stat().st_size,
             "streams": {str(k): d for k, d in sorted(info.items(), key=lambda kv: str(kv[0]))}}
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE, validate_events
+from rgbde.geometry.conventions import US_PER_MS, s_from_us
 from rgbde.io.atomic import check_can_write_file, commit_file, remove_path, temp_sibling
 from rgbde.io.h5_layout import (
     AtomicH5Writer,
@@ -52,7 +53,6 @@ from rgbde.recordings.event_stream import PacketChecker
 FORMAT = "rgbde.events"
 FORMAT_VERSION = 1
 H5_EVENT_CHUNK = 1 << 15
-US_PER_MS = 1000
 
 with contextlib.suppress(ImportError):  # registers Blosc & co. for DSEC's own files
     import hdf5plugin  # noqa: F401
@@ -366,7 +366,7 @@ def summarise_event_h5(path: str | os.PathLike) -> dict:
     src = H5Events(path, check=False)
     t0, t1 = src.t_range
     n = len(src)
-    span = (t1 - 1 - t0) / 1e6 if n else 0.0
+    span = float(s_from_us(t1 - 1 - t0)) if n else 0.0
     return {"format": "dsec-h5", "path": str(src.path), "num_events": n,
             "t_first_us": t0 if n else None, "t_last_us": t1 - 1 if n else None,
             "duration_s": span, "event_rate_per_s": n / span if span > 0 else None,

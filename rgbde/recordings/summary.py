@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.errors import InputError
+from rgbde.geometry.conventions import s_from_us
 
 
 def inspect_recording(path: str | os.PathLike) -> dict | None:
@@ -79,7 +80,7 @@ def inspect_mkv(path: str | os.PathLike) -> dict:
         "num_captures": n_captures,
         "t_first_us": first,
         "t_last_us": last,
-        "duration_s": None if first is None else (last - first) / 1e6,
+        "duration_s": None if first is None else float(s_from_us(last - first)),
         "tracks": tracks,
         "tags": {k: v for k, v in rec.tags.items() if k.startswith("K4A_")},
         "calibration": None,
@@ -115,7 +116,7 @@ def _summarise_stream(path: Path, fmt: str) -> dict:
         t_last = int(ev["t"][-1])
         x_max, y_max = max(x_max, int(ev["x"].max())), max(y_max, int(ev["y"].max()))
         n_pos += int((ev["p"] > 0).sum())
-    span = (t_last - t_first) / 1e6 if n else 0.0
+    span = float(s_from_us(t_last - t_first)) if n else 0.0
     size = getattr(src, "sensor_size", None)
     return {"format": fmt, "path": str(path), "num_events": n, "t_first_us": t_first, "t_last_us": t_last,
             "duration_s": span, "event_rate_per_s": n / span if span > 0 else None,

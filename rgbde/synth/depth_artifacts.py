@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rgbde.geometry import CameraModel, transform_points
+from rgbde.geometry.conventions import rad_from_deg
 
 #: The Azure Kinect depth camera's centre in its colour camera frame [m]
 #: (the factory calibration shipped in tests/data/kinect/pyk4a_calibration.json).
@@ -121,7 +122,7 @@ def grazing_mask(z_true: np.ndarray, camera: CameraModel, grazing_deg: float) ->
     with np.errstate(divide="ignore", invalid="ignore"):
         slope = np.hypot(gx * camera.fx, gy * camera.fy) / np.where(z > 0, z, np.inf)  # tan of the tilt
     edges = depth_edges(z, 0.03)  # depth edges are not surfaces: the flying-pixel rule covers them
-    return (slope > np.tan(np.radians(grazing_deg))) & (z > 0) & ~edges
+    return (slope > np.tan(rad_from_deg(grazing_deg))) & (z > 0) & ~edges
 
 
 def apply_depth_artifacts(measured: np.ndarray, z_true: np.ndarray, luminance: np.ndarray, camera: CameraModel,

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rgbde.geometry import make_pose, matrix_from_rotvec
+from rgbde.geometry.conventions import rad_from_deg
 from rgbde.render.mesh import Mesh, make_mesh
 
 #: Adult hand dimensions [m] (palm width and length, finger radius), typical of
@@ -94,7 +95,7 @@ def _finger_points(base: np.ndarray, lengths, curl_deg) -> list[np.ndarray]:
     """Joint positions of a finger starting at ``base`` along +y, bent toward +z at each joint."""
     points, direction, angle = [base], np.array([0.0, 1.0, 0.0]), 0.0
     for length, bend in zip(lengths, curl_deg):
-        angle += math.radians(bend)
+        angle += float(rad_from_deg(bend))
         direction = np.array([0.0, math.cos(angle), math.sin(angle)])
         points.append(points[-1] + length * direction)
     return points
@@ -170,12 +171,12 @@ def draw_grasp(rng: np.random.Generator, T_rgb_obj0: np.ndarray, object_radius_m
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(view, e1)
     az = rng.uniform(-math.pi, math.pi)
-    el = math.radians(rng.uniform(*side_elevation_deg))
+    el = float(rad_from_deg(rng.uniform(*side_elevation_deg)))
     side = math.cos(el) * (math.cos(az) * e1 + math.sin(az) * e2) + math.sin(el) * view  # centre -> palm
     z_hand = -side  # palm normal toward the object
     toward_camera = -view - (-view @ z_hand) * z_hand
     y_hand = toward_camera / np.linalg.norm(toward_camera)
-    y_hand = matrix_from_rotvec(z_hand * math.radians(rng.uniform(-25.0, 25.0))) @ y_hand
+    y_hand = matrix_from_rotvec(z_hand * float(rad_from_deg(rng.uniform(-25.0, 25.0)))) @ y_hand
     x_hand = np.cross(y_hand, z_hand)
     # The palm's surface touches the object's bounding sphere; the fingers start at the palm's far edge.
     standoff = 0.85 * object_radius_m + PALM_HALF_EXTENTS_M[2]

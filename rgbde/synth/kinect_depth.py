@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rgbde.geometry.conventions import rad_from_deg
 from rgbde.synth.depth_artifacts import depth_edges
 
 
@@ -93,7 +94,7 @@ def calibrated_correction(model: KinectDepthModel = KinectDepthModel(), *, views
     for view in range(int(views)):
         distance = rng.uniform(*CALIBRATION_RANGE_M)
         axis = rng.normal(size=3) * np.array([1.0, 1.0, 0.3])
-        R = matrix_from_rotvec(axis / np.linalg.norm(axis) * np.radians(rng.uniform(0.0, 30.0)))
+        R = matrix_from_rotvec(axis / np.linalg.norm(axis) * rad_from_deg(rng.uniform(0.0, 30.0)))
         t = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), distance])
         normal = R[:, 2]
         # Plane n . X = n . t along each ray X = z * ray: z = (n . t) / (n . ray).

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from rgbde.geometry import compose
-from rgbde.geometry.conventions import US_PER_S, s_from_us
+from rgbde.geometry.conventions import US_PER_MS, US_PER_S, s_from_us
 from rgbde.synth.depth_artifacts import DepthArtifacts, T_depth_rgb, apply_depth_artifacts
 from rgbde.synth.distractor import Distractor, draw_distractor, rectangle_mesh
 from rgbde.synth.hand import Hand, draw_grasp
@@ -74,7 +74,7 @@ class RealScene:
         self.artifacts = DepthArtifacts(parallax=realism.parallax_holes, flying_prob=realism.flying_pixels,
                                         dark_level=realism.dark_level, grazing_deg=realism.grazing_deg)
         error = RigError(realism.calib_translation_m, realism.calib_rotation_deg, realism.calib_focal_fraction,
-                         realism.calib_principal_px, int(round(realism.clock_offset_max_ms * 1000)))
+                         realism.calib_principal_px, int(round(realism.clock_offset_max_ms * US_PER_MS)))
         # The colour camera as written is at the sequence's scale, so a rig error is in its pixels.
         self.written_rig = Rig(rgb_camera, rig.event_camera, rig.T_event_rgb)
         self.clock_offset_us, self.rig_truth = 0, None

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rgbde.geometry import CameraModel, make_pose, matrix_from_rotvec
+from rgbde.geometry.conventions import rad_from_deg
 from rgbde.rig import Rig
 
 
@@ -65,7 +66,7 @@ def perturb_rig(rig: Rig, rng: np.random.Generator, error: RigError) -> tuple[Ri
     sequence's metadata.
     """
     dt = _unit(rng) * error.translation_m
-    dR = matrix_from_rotvec(_unit(rng) * math.radians(error.rotation_deg))
+    dR = matrix_from_rotvec(_unit(rng) * float(rad_from_deg(error.rotation_deg)))
     T_written = make_pose(dR, dt) @ rig.T_event_rgb
     rgb = _perturb_camera(rig.rgb_camera, rng, error)
     event = _perturb_camera(rig.event_camera, rng, error)

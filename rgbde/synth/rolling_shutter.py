@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rgbde.geometry.conventions import S_PER_US, US_PER_S
+
 
 def band_edges(height: int, bands: int) -> np.ndarray:
     """(bands + 1,) row indices splitting ``height`` rows into ``bands`` nearly equal bands."""
@@ -56,9 +58,9 @@ def rolling_shutter_image(render_rgb, t_frame_s: float, height: int, readout_s: 
     cache: dict[int, np.ndarray] = {}
 
     def at(t_s: float) -> np.ndarray:
-        key = int(round(t_s * 1e6))
+        key = int(round(t_s * US_PER_S))
         if key not in cache:
-            cache[key] = np.asarray(render_rgb(key * 1e-6), dtype=np.float32)
+            cache[key] = np.asarray(render_rgb(key * S_PER_US), dtype=np.float32)
         return cache[key]
 
     out = None

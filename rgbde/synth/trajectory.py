@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from rgbde.geometry import make_pose, matrix_from_rotvec
-from rgbde.geometry.conventions import s_from_us
+from rgbde.geometry.conventions import rad_from_deg, s_from_us
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ def random_trajectory(
         return amp, freq, phase
 
     ta, tf, tp = sinusoids(max_speed_m_s)
-    ra, rf, rp = sinusoids(np.deg2rad(max_angular_speed_deg_s))
+    ra, rf, rp = sinusoids(rad_from_deg(max_angular_speed_deg_s))
     R0 = Rotation.random(random_state=rng).as_matrix()
     centre = np.array([0.0, 0.0, distance_m])
     return SinusoidTrajectory(centre, ta, tf, tp, ra, rf, rp, R0)
@@ -203,7 +203,7 @@ def motion_trajectory(motion: str, seed: int, seconds: float, *, distance_m: flo
     centres = np.sort(rng.uniform(0.15, max(0.2, seconds - 0.15), n))
     sigmas = rng.uniform(0.06, 0.11, n)
     peak_v = rng.uniform(*v_burst, n)
-    peak_w = np.deg2rad(rng.uniform(*w_burst, n))
+    peak_w = rad_from_deg(rng.uniform(*w_burst, n))
     dirs_t = _unit_vectors(rng, n) * np.array([1.0, 1.0, 0.5])  # less motion in depth, like a hand
     dirs_t /= np.linalg.norm(dirs_t, axis=1, keepdims=True)
     dirs_r = _unit_vectors(rng, n)

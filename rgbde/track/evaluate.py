@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from rgbde.errors import InputError
 from rgbde.geometry import delta_between
-from rgbde.geometry.conventions import US_PER_S, mm_from_m
+from rgbde.geometry.conventions import US_PER_S, deg_from_rad, mm_from_m
 from rgbde.track.base import Observation
 from rgbde.track.protocol import Protocol, TrackingRun, event_windows, kept_frames, run_protocol
 
@@ -94,7 +94,7 @@ def evaluate_sequences(sequences: dict, factories: dict[str, TrackerFactory], fp
         res = SequenceResult(name, seq.num_frames)
         t_d, r_d = delta_between(seq.T_rgb_obj[:-1], seq.T_rgb_obj[1:])
         res.speed_mm_per_frame = np.concatenate([[0.0], mm_from_m(np.linalg.norm(t_d, axis=1))])
-        res.speed_deg_per_frame = np.concatenate([[0.0], np.rad2deg(np.linalg.norm(r_d, axis=1))])
+        res.speed_deg_per_frame = np.concatenate([[0.0], deg_from_rad(np.linalg.norm(r_d, axis=1))])
         for tname, factory in factories.items():
             res.runs[tname] = {}
             for fps in fps_list:

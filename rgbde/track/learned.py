@@ -46,19 +46,28 @@ class _PoseTracker:
 
     def __init__(self, rgb_camera):
         self.rgb_camera = rgb_camera
-        self.T = np.eye(4)
+        self.T_rgb_obj = np.eye(4)
         self.lost = False
 
+    @property
+    def T(self) -> np.ndarray:
+        """The old name of ``T_rgb_obj`` (kept for one release)."""
+        return self.T_rgb_obj
+
+    @T.setter
+    def T(self, value: np.ndarray) -> None:
+        self.T_rgb_obj = value
+
     def reset(self, T_rgb_obj: np.ndarray) -> None:
-        self.T = np.array(T_rgb_obj, dtype=np.float64)
+        self.T_rgb_obj = np.array(T_rgb_obj, dtype=np.float64)
         self.lost = False
 
     def _accept(self, T_new: np.ndarray) -> np.ndarray:
         """Keep a finite pose in front of the camera; otherwise keep the old one and flag lost."""
         if np.all(np.isfinite(T_new)) and T_new[2, 3] > 0:
-            self.T = T_new
-        self.lost = not object_in_view(self.rgb_camera, self.T)
-        return self.T.copy()
+            self.T_rgb_obj = T_new
+        self.lost = not object_in_view(self.rgb_camera, self.T_rgb_obj)
+        return self.T_rgb_obj.copy()
 
 
 def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation, T: np.ndarray,
@@ -124,10 +133,10 @@ class FrameTracker(_PoseTracker):
         self.iterations = iterations
 
     def step(self, observation: Observation) -> np.ndarray:
-        if observation.rgb is None or observation.depth is None or not object_in_view(self.rgb_camera, self.T):
+        if observation.rgb is None or observation.depth is None or not object_in_view(self.rgb_camera, self.T_rgb_obj):
             self.lost = True
-            return self.T.copy()
-        return self._accept(refine_with_frames(self.predictor, observation, self.T, self.iterations))
+            return self.T_rgb_obj.copy()
+        return self._accept(refine_with_frames(self.predictor, observation, self.T_rgb_obj, self.iterations))
 
 
 class EventTracker(_PoseTracker):
@@ -141,7 +150,7 @@ class EventTracker(_PoseTracker):
         self.T_event_rgb = np.asarray(T_event_rgb, dtype=np.float64)
 
     def step(self, observation: Observation) -> np.ndarray:
-        return self._accept(event_step(self.predictor, observation, self.T, self.T_event_rgb))
+        return self._accept(event_step(self.predictor, observation, self.T_rgb_obj, self.T_event_rgb))
 
 
 class CascadeTracker(_PoseTracker):
@@ -158,7 +167,7 @@ class CascadeTracker(_PoseTracker):
         self.iterations = iterations
 
     def step(self, observation: Observation) -> np.ndarray:
-        T = event_step(self.event_predictor, observation, self.T, self.T_event_rgb)
+        T = event_step(self.event_predictor, observation, self.T_rgb_obj, self.T_event_rgb)
         if observation.rgb is not None and observation.depth is not None and object_in_view(self.rgb_camera, T):
             T = refine_with_frames(self.frame_predictor, observation, T, self.iterations)
         return self._accept(T)

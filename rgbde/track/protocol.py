@@ -30,6 +30,7 @@ import numpy as np
 
 from rgbde.errors import InputError
 from rgbde.geometry import rotation_error_deg, translation_error_m
+from rgbde.geometry.conventions import ms_from_s
 
 WINDOW_US = 33_333
 PROTOCOLS = ("paper", "released", "continuous")
@@ -142,7 +143,7 @@ def run_protocol(step: Callable[[int, int, np.ndarray], np.ndarray], reset: Call
             reset(prev)
         t0 = clock() if clock else 0.0
         est = np.asarray(step(k, i, prev), dtype=np.float64)
-        ms[k] = (clock() - t0) * 1e3 if clock else 0.0
+        ms[k] = float(ms_from_s(clock() - t0)) if clock else 0.0
         T_est[k] = est
         te[k] = translation_error_m(est, T_gt[i])
         re[k] = rotation_error_deg(est, T_gt[i])

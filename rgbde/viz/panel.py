@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.events.display import event_image, last_timestamp_rgb
+from rgbde.geometry.conventions import ms_from_us, s_from_us
 from rgbde.viz.images import depth_to_colour
 
 WINDOW_US = 33_333  # events over the 33 ms before the frame, as the trackers see them
@@ -35,9 +36,9 @@ def frame_panel(seq, index: int, path: str | os.PathLike, *, window_us: int = WI
     cam = seq.event_camera
     rgb, depth = seq.frame(index)
     panels = [
-        (event_image(events, cam.width, cam.height, saturation=2), f"events [{t0 / 1e3:.1f}, {t1 / 1e3:.1f}) ms: {len(events)}"),
+        (event_image(events, cam.width, cam.height, saturation=2), f"events [{ms_from_us(t0):.1f}, {ms_from_us(t1):.1f}) ms: {len(events)}"),
         (last_timestamp_rgb(events, cam.width, cam.height, t0, t1), "last timestamp (dark = old)"),
-        (np.asarray(rgb), f"RGB frame {index} at {t1 / 1e6:.3f} s"),
+        (np.asarray(rgb), f"RGB frame {index} at {s_from_us(t1):.3f} s"),
         (depth_to_colour(np.asarray(depth)), "depth (turbo, black = missing)"),
     ]
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.2), dpi=110)
