@@ -208,7 +208,8 @@ def test_rig_serial_that_does_not_match_is_refused(inputs, tmp_path, capsys):
 
 
 def test_track_live_replays_a_recording_and_records_it_again(inputs, tmp_path, capsys):
-    """``rgbde track --live --kinect REC/``: the recording's MKV, rig and events replayed live; ``--record``
+    """``rgbde track --data REC/`` (= ``--live --kinect REC/``): the recording's MKV, rig and events replayed
+    live; ``--record``
     writes what the run took, and it reads back."""
     port = free_port()
     server = serve(inputs["events_file"], port, "--speed", "0.5")
@@ -221,7 +222,7 @@ def test_track_live_replays_a_recording_and_records_it_again(inputs, tmp_path, c
     T_init[:3, 3] = (0.0, 0.0, 0.8)
     np.save(tmp_path / "init.npy", T_init)
     again = tmp_path / "REC2"
-    rc = main(["track", "--live", "--kinect", str(rec), "--init-pose", str(tmp_path / "init.npy"), "--threads", "1",
+    rc = main(["track", "--data", str(rec), "--init-pose", str(tmp_path / "init.npy"), "--threads", "1",
                "--out", str(tmp_path / "poses.npy"), "--record", str(again), "--json"])
     captured = capsys.readouterr()
     assert rc == 0, captured.err

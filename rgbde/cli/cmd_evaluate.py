@@ -55,7 +55,9 @@ def register(sub) -> None:
                        description="Track the object through a sequence from its first ground-truth pose "
                        "(no resets) and save the poses T_rgb_obj as (N, 4, 4) .npy; with --live, from live "
                        "sources (--kinect, --events) as they arrive.")
-    q.add_argument("--data", type=Path, help="sequence (.h5 or paper-layout folder); not with --live")
+    q.add_argument("--data", type=Path,
+                   help="sequence (.h5 or paper-layout folder), or a recording folder (replayed as --live "
+                        "--kinect REC/)")
     q.add_argument("--tracker", default="cascade", help=", ".join(TRACKERS))
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output .npy of poses")
     q.add_argument("--video", type=arg_types.mp4_file, default=None, help="also write an overlay MP4")
@@ -195,6 +197,10 @@ def _write_outputs(paths: dict, summary: dict, results, sequences: dict, *, obje
 def run_track(args: argparse.Namespace) -> int:
     from rgbde.io.outputs import OutputPlan
 
+    from rgbde.live.record import is_recording
+
+    if args.data is not None and is_recording(args.data):  # a folder `rgbde record` wrote: replayed live
+        args.live, args.kinect, args.data = True, str(args.data), None
     args.protocol = args.protocol or ("continuous" if args.live else "paper")
     if args.live:
         from rgbde.cli.cmd_track import run_live
