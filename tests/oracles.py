@@ -53,3 +53,16 @@ class OracleFramePredictor:
         if n_r > self.max_rad:
             r_d = r_d * (self.max_rad / n_r)
         return t_d, r_d
+
+
+class StillTracker:
+    """Keeps the pose it was reset to: the no-motion baseline a real tracker must beat."""
+
+    name = "still"
+    lost = False
+
+    def reset(self, T_rgb_obj: np.ndarray) -> None:
+        self.T_rgb_obj = np.array(T_rgb_obj, dtype=np.float64)
+
+    def step(self, observation) -> np.ndarray:
+        return self.T_rgb_obj.copy()

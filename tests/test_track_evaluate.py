@@ -11,7 +11,7 @@ from rgbde.synth.sequence import SequenceConfig, simulate_sequence
 from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
 from rgbde.track.learned import CascadeTracker
 
-from oracles import OracleEventPredictor, OracleFramePredictor
+from oracles import OracleEventPredictor, OracleFramePredictor, StillTracker
 
 
 @pytest.fixture(scope="module")
@@ -36,13 +36,19 @@ def test_evaluate_icp_and_oracle_cascade(seq_path):
     from rgbde.track.factory import tracker_factory
 
     with load_sequence(seq_path) as seq:
-        results = evaluate_sequences({"fast": seq}, {"icp": tracker_factory("icp"), "oracle": oracle_cascade},
-                                     (30, 15), progress=False)
+        results = evaluate_sequences({"fast": seq}, {"icp": tracker_factory("icp"), "oracle": oracle_cascade,
+                                                     "still": lambda seq: StillTracker()}, (30, 15), progress=False)
     s = summarise(results)
     assert s["frames"] == {"30": 12, "15": 6}
     assert s["failures"]["oracle"] == {"30": 0, "15": 0}
     assert s["mean_trans_err_mm"]["oracle"]["30"] < 1e-6
-    assert s["failures"]["icp"]["30"] <= 12
+    # The motion is fast enough that keeping the last pose fails (5 of 12 frames at 30 fps, 4 of 6 at 15);
+    # ICP on the simulated Kinect depth follows it (0 failures, about 0.2 mm / 0.4 deg).
+    assert s["failures"]["still"]["30"] >= 4 and s["failures"]["still"]["15"] >= 3
+    assert s["failures"]["icp"]["30"] <= 1 and s["failures"]["icp"]["15"] <= 1
+    for fps in ("30", "15"):
+        assert s["mean_trans_err_mm"]["icp"][fps] < 1.0 < s["mean_trans_err_mm"]["still"][fps]
+        assert s["mean_rot_err_deg"]["icp"][fps] < 1.0 < s["mean_rot_err_deg"]["still"][fps]
     assert "| oracle | 0 | 0 |" in failure_table(s)
     pf = s["per_frame_errors"]["oracle"]
     assert pf["slow"]["frames"] + pf["fast"]["frames"] == 12

@@ -74,3 +74,51 @@ def test_deltas_come_from_the_view_frame_of_an_off_axis_object(weights):
     t_raw, _ = pred.predict(make_events([], [], [], []), 0, 33_333, T_ev)
     np.testing.assert_allclose(t_raw, y[:3] * pred.trans_range)
     assert np.linalg.norm(t_raw - t_d) > 1e-3  # 15 deg off the axis: not a no-op
+
+
+class RecordingNet:
+    """A stand-in backend (``rgbde.track.backends``: batch in, first output row out): records its
+    inputs and answers a fixed normalised delta."""
+
+    def __init__(self, y):
+        self.y = np.asarray(y, dtype=np.float32)
+        self.inputs = []
+
+    def __call__(self, *inputs):
+        self.inputs.append([np.array(x) for x in inputs])
+        return self.y.astype(np.float64)
+
+
+def test_frame_predictor_feeds_the_net_what_training_feeds_it(weights):
+    """The frame predictor's inputs are training's (A rendered at the prior, B cropped as in
+    ``frame_input_from_observation``), and its output is training's label denormalised."""
+    from rgbde.learn.context import default_context
+    from rgbde.learn.frame_samples import (FrameDataConfig, denormalise_label, frame_input_from_observation,
+                                           normalise_label, render_input, to_network_input)
+    from rgbde.learn.weights import read_metadata
+    from rgbde.track.predictors import FrameNetPredictor
+
+    ctx = default_context()
+    cam = ctx.rgb_camera
+    meta = read_metadata(weights["frame"])
+    cfg = registry.data_config("frame", "cpu", input_size=64)
+    assert isinstance(cfg, FrameDataConfig)
+    assert meta["trans_range_m"] == cfg.trans_range_m and meta["rot_range_rad"] == cfg.rot_range_rad
+    T_prior = make_pose(np.eye(3), [0.0, 0.0, 0.6])  # on the optical axis: the view frame is the camera's
+    T_true = make_pose(np.eye(3), [0.004, -0.002, 0.61])
+    full = ctx.renderer.render(ctx.mesh, T_true, cam, light_dir=(0.0, 0.0, -1.0), ambient_ratio=0.5)
+    label = normalise_label(np.array([0.004, -0.002, 0.01]), np.array([0.0, 0.05, 0.0]), cfg)
+    net = RecordingNet(label)
+    pred = FrameNetPredictor(net, meta, cam, ctx)
+    t_d, r_d = pred.predict(full.rgb, full.depth, T_prior)
+    (a, b), = net.inputs
+    want_a, want_b = frame_input_from_observation(full.rgb, full.depth, cam, T_prior, ctx, 64)
+    np.testing.assert_array_equal(a[0], want_a.astype(np.float32))
+    np.testing.assert_array_equal(b[0], want_b.astype(np.float32))
+    ren = render_input(ctx, cam, T_prior, 64)  # training's image A (make_frame_pair)
+    np.testing.assert_array_equal(a[0], to_network_input(ren.rgb, ren.depth, T_prior[2, 3]).astype(np.float32))
+    assert not np.array_equal(a[0], b[0])  # B shows the object where it is, not at the prior
+    want_t, want_r = denormalise_label(label, cfg)
+    np.testing.assert_allclose(t_d, want_t, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(r_d, want_r, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(t_d, [0.004, -0.002, 0.01], atol=1e-6)
