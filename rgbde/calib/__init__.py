@@ -2,7 +2,9 @@
 depth correction, temporal sync, the Kinect factory calibration, and a synthetic
 rig with known truth.
 
-Modules, one job each: ``targets`` (boards and per-image detection), ``pnp``
+Modules, one job each: ``boards`` (chessboard, ChArUco), ``images`` (reading
+calibration photos), ``detection`` (one result per image), ``corners`` (sub-pixel
+refinement), ``blur`` (edge blur); ``targets`` re-exports those five; ``pnp``
 (board poses, residuals), ``intrinsics`` (models, held-out errors, selection),
 ``extrinsics`` (PnP + bundle adjustment), ``kinect_factory`` (Azure Kinect
 ``calibration.json``), ``depth_correction``, ``sync``, ``synthetic``,
