@@ -37,8 +37,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE, validate_events
 from rgbde.geometry.conventions import US_PER_MS, s_from_us
-from rgbde.io.atomic import check_can_write_file, commit_file, remove_path, temp_sibling
-from rgbde.io.h5_layout import (
+from rgbde.io.h5_file import (
     AtomicH5Writer,
     check_dataset,
     ms_to_idx_entries,
@@ -261,11 +260,7 @@ class H5EventWriter(AtomicH5Writer):
         self.width, self.height = int(width), int(height)
         if self.width <= 0 or self.height <= 0:
             raise InputError("sensor size", f"must be positive, got {self.width}x{self.height}")
-        check_can_write_file(self.path, overwrite=overwrite)
-        self._tmp = temp_sibling(self.path)
-        remove_path(self._tmp)
-        self._file = h5py.File(self._tmp, "w")
-        self._done = False
+        self._start(self.path, overwrite=overwrite)
         self._checker = PacketChecker(self.path, self.width, self.height)
         self._t_offset: int | None = None
         self._next_ms = 0
@@ -279,8 +274,7 @@ class H5EventWriter(AtomicH5Writer):
 
     def add(self, events: np.ndarray) -> None:
         """Append a packet (``EVENT_DTYPE``), sorted and not before the previous packet."""
-        if self._done:
-            raise InputError(self.path, "writer is already closed")
+        self._check_open()
         events = np.asarray(events)
         if events.dtype != EVENT_DTYPE:
             raise InputError(self.path, f"events must have dtype EVENT_DTYPE, got {events.dtype}")
@@ -306,30 +300,21 @@ class H5EventWriter(AtomicH5Writer):
             g[name].resize(n + events.size, axis=0)
             g[name][n:] = column
 
-    def close(self) -> Path:
-        if self._done:
-            raise InputError(self.path, "writer is already closed")
-        try:
-            n = self._checker.n
-            if n == 0:
-                idx, offset = np.zeros(1, dtype=np.uint64), 0
-            else:
-                idx = np.concatenate(self._ms_parts + [np.array([n], dtype=np.int64)]).astype(np.uint64)
-                offset = self._t_offset
-            self._file.create_dataset("ms_to_idx", data=idx, chunks=(min(idx.size, 1 << 16),), compression="gzip")
-            self._file.create_dataset("t_offset", data=np.int64(offset))
-            attrs = self._file.attrs
-            attrs["format"] = FORMAT
-            attrs["format_version"] = FORMAT_VERSION
-            attrs["width"] = self.width
-            attrs["height"] = self.height
-            self._file.close()
-            commit_file(self._tmp, self.path)
-        except BaseException:
-            self.abort()
-            raise
-        self._done = True
-        return self.path
+    def _finish(self) -> None:
+        """At ``close()``: ``ms_to_idx``, ``t_offset`` and the attributes (then renamed into place)."""
+        n = self._checker.n
+        if n == 0:
+            idx, offset = np.zeros(1, dtype=np.uint64), 0
+        else:
+            idx = np.concatenate(self._ms_parts + [np.array([n], dtype=np.int64)]).astype(np.uint64)
+            offset = self._t_offset
+        self._file.create_dataset("ms_to_idx", data=idx, chunks=(min(idx.size, 1 << 16),), compression="gzip")
+        self._file.create_dataset("t_offset", data=np.int64(offset))
+        attrs = self._file.attrs
+        attrs["format"] = FORMAT
+        attrs["format_version"] = FORMAT_VERSION
+        attrs["width"] = self.width
+        attrs["height"] = self.height
 
 
 def iter_packets(events, chunk: int = EVENT_CHUNK) -> Iterable[np.ndarray]:
