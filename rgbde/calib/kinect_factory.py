@@ -86,8 +86,8 @@ class KinectFactoryCalibration:
     """The factory calibration of one Azure Kinect.
 
     Example:
-        >>> cal = load_kinect_calibration("tests/data/kinect/pyk4a_calibration.json")  # doctest: +SKIP
-        >>> cal.color_camera("720p").size, cal.depth_camera("nfov_unbinned").size    # doctest: +SKIP
+        >>> cal = load_kinect_calibration("tests/data/kinect/pyk4a_calibration.json")
+        >>> cal.color_camera("720p").size, cal.depth_camera("nfov_unbinned").size
         ((1280, 720), (640, 576))
     """
 

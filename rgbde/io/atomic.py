@@ -6,8 +6,11 @@ over the destination only once it is complete. An exception on the way removes
 the temporary and leaves the destination as it was.
 
 Example:
-    >>> with atomic_write_path("out/seq.h5") as tmp:      # doctest: +SKIP
-    ...     write_everything(tmp)                        # an error here leaves out/seq.h5 alone
+    >>> from pathlib import Path
+    >>> with atomic_write_path("notes.txt") as tmp:      # an error inside leaves notes.txt alone
+    ...     _ = Path(tmp).write_text("done")
+    >>> Path("notes.txt").read_text()
+    'done'
 """
 
 from __future__ import annotations

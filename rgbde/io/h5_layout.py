@@ -325,11 +325,19 @@ class H5SequenceWriter(AtomicH5Writer):
     a rejected item (``InputError``) leaves the writer usable.
 
     Example:
-        >>> with H5SequenceWriter("seq.h5", rgb_camera=cam, event_camera=dvs,   # doctest: +SKIP
-        ...                       T_event_rgb=T) as w:
-        ...     for rgb, depth, t_us, T_rgb_obj in frames:
-        ...         w.add_frame(rgb, depth, t_us, T_rgb_obj)
-        ...     w.add_events(events)     # any number of packets, in time order
+        >>> from rgbde.events import make_events
+        >>> from rgbde.rig import default_rig
+        >>> rig = default_rig()
+        >>> cam = rig.rgb_camera.scaled(0.125)  # 160 x 90
+        >>> rgb, depth = np.zeros((90, 160, 3), np.uint8), np.ones((90, 160), np.float32)
+        >>> with H5SequenceWriter("seq.h5", rgb_camera=cam, event_camera=rig.event_camera,
+        ...                       T_event_rgb=rig.T_event_rgb, overwrite=True) as w:
+        ...     for t_us in (0, 33_333):
+        ...         w.add_frame(rgb, depth, t_us, np.eye(4))
+        ...     w.add_events(make_events([1, 2], [3, 4], [100, 20_000], [1, -1]))  # packets in time order
+        >>> with load_h5_sequence("seq.h5") as seq:
+        ...     seq.num_frames, len(seq.event_array())
+        (2, 2)
     """
 
     def __init__(

@@ -21,7 +21,7 @@ locks every output before the work starts and commits them together at the end:
 OS errors on the way (permission, no space, a file where a folder must be) are
 ``InputError`` naming the path. Example::
 
-    with OutputPlan(inputs={"--data": args.data}, overwrite=args.overwrite) as plan:   # doctest: +SKIP
+    with OutputPlan(inputs={"--data": args.data}, overwrite=args.overwrite) as plan:
         tmp = plan.file(args.out, "--out")
         np.save(tmp, poses)
     # args.out now holds the poses; an error above left it as it was

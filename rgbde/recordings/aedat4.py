@@ -219,9 +219,9 @@ class Aedat4Events(StreamedEventSource):
     """The events of one stream of an AEDAT 4 file as an ``EventSource``.
 
     Example:
-        >>> src = Aedat4Events("recording.aedat4")          # doctest: +SKIP
-        >>> src.sensor_size, len(src), src.t_range           # doctest: +SKIP
-        >>> window = src.window(t0_us, t0_us + 33_000)       # doctest: +SKIP
+        >>> src = Aedat4Events("recording.aedat4")  # a DV camera's recording  # doctest: +SKIP
+        >>> src.sensor_size, len(src), src.t_range  # (tests/test_recordings_events.py  # doctest: +SKIP
+        >>> window = src.window(t0_us, t0_us + 33_000)  # writes one with dv-processing)  # doctest: +SKIP
 
     ``stream_id`` picks an event stream (default: the first). The sensor size
     is the stream's; every packet is checked against it (and for sorted

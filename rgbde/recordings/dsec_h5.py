@@ -76,8 +76,12 @@ class H5Events:
     """``EventSource`` over a DSEC-style HDF5 event file; a window reads only its own events.
 
     Example:
-        >>> src = H5Events("events.h5", sensor_size=(640, 480))   # doctest: +SKIP
-        >>> src.window(t0_us, t0_us + 50_000)                     # doctest: +SKIP
+        >>> from rgbde.events import make_events
+        >>> with H5EventWriter("events.h5", width=640, height=480, overwrite=True) as w:
+        ...     w.add(make_events([10, 20, 30], [5, 6, 7], [1_000, 40_000, 90_000], [1, -1, 1]))
+        >>> src = H5Events("events.h5", sensor_size=(640, 480))
+        >>> src.window(0, 50_000)["t"].tolist()
+        [1000, 40000]
 
     ``sensor_size`` (width, height) defaults to the file's ``width``/``height``
     attributes; with ``check=True`` (default) every event is scanned once on
@@ -249,9 +253,12 @@ class H5EventWriter(AtomicH5Writer):
     before anything of it is written.
 
     Example:
-        >>> with H5EventWriter("events.h5", width=346, height=260) as w:   # doctest: +SKIP
-        ...     for packet in source.packets():
+        >>> from rgbde.events import make_events
+        >>> with H5EventWriter("events.h5", width=346, height=260, overwrite=True) as w:
+        ...     for packet in (make_events([1], [2], [100], [1]), make_events([3], [4], [250], [-1])):
         ...         w.add(packet)
+        >>> len(H5Events("events.h5"))
+        2
     """
 
     def __init__(self, path: str | os.PathLike, *, width: int, height: int, overwrite: bool = False,

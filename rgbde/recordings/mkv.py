@@ -202,10 +202,10 @@ class KinectRecording:
     """An Azure Kinect ``.mkv`` recording, read frame by frame.
 
     Example:
-        >>> rec = KinectRecording("tests/data/kinect/pyk4a_recording.mkv")      # doctest: +SKIP
-        >>> rec.color_mode, rec.depth_mode, rec.rgb_camera.size                  # doctest: +SKIP
+        >>> rec = KinectRecording("tests/data/kinect/pyk4a_recording.mkv")
+        >>> rec.color_mode, rec.depth_mode, rec.rgb_camera.size
         ('720p', 'nfov_unbinned', (1280, 720))
-        >>> for cap in rec.captures():                                           # doctest: +SKIP
+        >>> for cap in rec.captures():  # decodes every frame (seconds)  # doctest: +SKIP
         ...     rgb, depth_m = cap.color.image, cap.depth.image
 
     Opening reads the header only (tracks, tags, attachment list); nothing is

@@ -49,8 +49,14 @@ class DepthRegistration:
     few vectorised passes over the valid pixels.
 
     Example:
-        >>> reg = DepthRegistration(rec.depth_camera, rec.rgb_camera, rec.T_rgb_depth)   # doctest: +SKIP
-        >>> depth_rgb = reg(depth_m)        # (720, 1280) float32 [m], 0 = missing        # doctest: +SKIP
+        >>> import numpy as np
+        >>> from rgbde.recordings.mkv import KinectRecording
+        >>> rec = KinectRecording("tests/data/kinect/pyk4a_recording.mkv")
+        >>> reg = DepthRegistration(rec.depth_camera, rec.rgb_camera, rec.T_rgb_depth)
+        >>> depth_m = np.full((rec.depth_camera.height, rec.depth_camera.width), 1.0, np.float32)
+        >>> depth_rgb = reg(depth_m)        # float32 [m] in the colour camera, 0 = missing
+        >>> depth_rgb.shape, depth_rgb.dtype, bool(depth_rgb.max() > 0.9)
+        ((720, 1280), dtype('float32'), True)
 
     Args:
         depth_camera: the depth camera (image size Wd x Hd).

@@ -155,8 +155,12 @@ class TextEvents(StreamedEventSource):
     either, pixels are only checked to be whole numbers >= 0.
 
     Example:
-        >>> src = TextEvents("events.txt", sensor_size=(240, 180))   # doctest: +SKIP
-        >>> src.window(1_000_000, 1_033_000)                          # doctest: +SKIP
+        >>> from rgbde.events import make_events
+        >>> _ = write_text_events(make_events([3, 5, 7], [1, 2, 3], [999_000, 1_000_500, 1_040_000], [1, -1, 1]),
+        ...                       "events.txt", sensor_size=(240, 180))
+        >>> src = TextEvents("events.txt", sensor_size=(240, 180))
+        >>> src.window(1_000_000, 1_033_000)[["x", "t", "p"]].tolist()
+        [(5, 1000500, -1)]
     """
 
     def __init__(self, path: str | os.PathLike, *, sensor_size: tuple[int, int] | None = None):

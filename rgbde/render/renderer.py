@@ -251,10 +251,15 @@ class Renderer:
     Not thread-safe.
 
     Example:
+        >>> from rgbde.assets import load_object
+        >>> from rgbde.geometry import make_pose
+        >>> from rgbde.rig import default_event_camera
+        >>> mesh, camera = load_object().mesh, default_event_camera()
+        >>> T_cam_obj = make_pose(np.eye(3), [0.0, 0.0, 0.5])
         >>> renderer = Renderer()
-        >>> out = renderer.render(mesh, T_cam_obj, camera)  # doctest: +SKIP
-        >>> out.rgb.shape, out.depth.dtype, out.mask.dtype  # doctest: +SKIP
-        ((260, 346, 3), dtype('float32'), dtype('bool'))
+        >>> out = renderer.render(mesh, T_cam_obj, camera)
+        >>> out.rgb.shape, out.depth.dtype, out.mask.dtype, bool(out.mask[130, 173])
+        ((260, 346, 3), dtype('float32'), dtype('bool'), True)
 
     Args:
         near_m, far_m: clipping planes [m]; surfaces outside are not drawn.
