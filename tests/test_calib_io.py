@@ -114,3 +114,34 @@ def test_rig_config_yaml_text(tmp_path):
     path.write_text("board: [unclosed\n")
     with pytest.raises(InputError, match="not valid YAML"):
         load_rig_config(path)
+
+
+def test_one_reader_of_a_rig_files_cameras(tmp_path):
+    """``rgbde calibrate --compare`` (load_rig) and ``rgbde convert`` (load_rig_file) read one cameras section."""
+    from rgbde.calib.io import load_rig
+    from rgbde.recordings.rig_file import load_rig_file
+    from rgbde.rig import default_rig
+
+    rig = default_rig()
+    T_event_rgb = rig.T_event_rgb
+    data = {"reference": "rgb", "cameras": {
+        "rgb": {"camera": rig.rgb_camera.to_dict()},  # the reference: T_cam_ref is the identity
+        "event": {"camera": rig.event_camera.to_dict(), "T_cam_ref": T_event_rgb.tolist()}}}
+    path = tmp_path / "rig.json"
+    path.write_text(json.dumps(data))
+    cams, T, ref = load_rig(path)
+    parsed = load_rig_file(path)
+    assert ref == parsed.reference == "rgb" and set(cams) == set(parsed.cameras) == {"rgb", "event"}
+    assert cams["event"] == parsed.cameras["event"] == rig.event_camera
+    np.testing.assert_array_equal(T["event"], parsed.T_cam_ref["event"])
+    np.testing.assert_array_equal(T["rgb"], np.eye(4))
+    data["cameras"]["event"].pop("T_cam_ref")
+    path.write_text(json.dumps(data))
+    for read in (load_rig, load_rig_file):
+        with pytest.raises(InputError, match=r"rig.json: cameras.event lacks T_cam_ref \(points of rgb -> points of event"):
+            read(path)
+    data["cameras"]["event"] = [1, 2]
+    path.write_text(json.dumps(data))
+    for read in (load_rig, load_rig_file):
+        with pytest.raises(InputError, match="cameras.event must be an object"):
+            read(path)

@@ -113,21 +113,43 @@ def load_camera(path: str | os.PathLike, *, name: str | None = None) -> CameraMo
     return camera_from_json(data, where=str(path))
 
 
+def rig_cameras(data: dict, source: str, *, names: tuple[str, ...] | None = None) -> tuple[dict, dict]:
+    """The ``cameras`` section of a rig JSON object (``rgbde calibrate`` writes it, ``rgbde convert`` reads it).
+
+    Returns ``({name: CameraModel}, {name: T_cam_ref (4, 4)})`` for the cameras
+    in ``names`` (default: all; others are skipped unread). Every entry must be
+    an object with a camera (``camera_from_json``) and, unless it is the
+    reference, its ``T_cam_ref`` (points of the reference -> points of the
+    camera [m]); the reference's ``T_cam_ref`` is the identity when left out.
+    ``data["reference"]`` must be a string and ``data["cameras"]`` an object
+    (the callers check which names they need).
+    """
+    reference, entries = data.get("reference"), data.get("cameras")
+    cameras, T_cam_ref = {}, {}
+    for name, entry in entries.items():
+        if names is not None and name not in names:
+            continue  # e.g. extra cameras of a calibration: not used here
+        if not isinstance(entry, dict):
+            raise InputError(source, f"cameras.{name} must be an object")
+        cameras[name] = camera_from_json(entry, where=f"{source}: cameras.{name}")
+        if "T_cam_ref" in entry:
+            T_cam_ref[name] = pose_from_json(entry["T_cam_ref"], source, f"cameras.{name}.T_cam_ref")
+        elif name != reference:
+            raise InputError(source, f"cameras.{name} lacks T_cam_ref (points of {reference} -> points of {name}, m)")
+    return cameras, T_cam_ref
+
+
 def load_rig(path: str | os.PathLike) -> tuple[dict, dict, str]:
-    """(cameras {name: CameraModel}, T_cam_ref {name: (4, 4)}, reference) of a rig/stereo JSON."""
+    """(cameras {name: CameraModel}, T_cam_ref {name: (4, 4)}, reference) of a rig/stereo JSON (``rig_cameras``)."""
     data = load_json(path)
     ref, entries = data.get("reference"), data.get("cameras")
     if not isinstance(ref, str) or not isinstance(entries, dict):
         raise InputError(path, "not a rig file (needs 'reference', the name of a camera, and 'cameras', an object)")
-    cams, T = {}, {}
-    for n, c in entries.items():
-        if not isinstance(c, dict) or "T_cam_ref" not in c:
-            raise InputError(path, f"not a rig file: cameras.{n} must be an object with T_cam_ref")
-        cams[n] = camera_from_json(c, where=f"{path}: {n}")
-        T[n] = pose_from_json(c["T_cam_ref"], str(path), f"cameras.{n}.T_cam_ref")
+    cams, T = rig_cameras(data, str(path))
     if ref not in cams:
         raise InputError(path, f"reference {ref!r} is not one of its cameras {sorted(cams)}")
-    return cams, T, ref
+    T.setdefault(ref, np.eye(4))
+    return cams, {n: T[n] for n in cams}, ref
 
 
 def write_opencv_yaml(path: str | os.PathLike, cameras: dict, *, extrinsics: dict | None = None,
@@ -316,6 +338,7 @@ __all__ = [
     "load_json",
     "load_numpy",
     "load_rig",
+    "rig_cameras",
     "load_timestamps_us",
     "read_depth_map",
     "read_opencv_yaml_camera",

@@ -174,7 +174,7 @@ def parse_sync(d, where: str) -> SyncSpec:
 
 def parse_rig(data: dict, *, source: str = "rig") -> RigFile:
     """A ``RigFile`` from the parsed JSON object (see the module docstring)."""
-    from rgbde.calib.io import camera_from_json
+    from rgbde.calib.io import rig_cameras
 
     if not isinstance(data, dict):
         raise InputError(source, "expected a JSON object")
@@ -185,17 +185,7 @@ def parse_rig(data: dict, *, source: str = "rig") -> RigFile:
     cams = data.get("cameras")
     if not isinstance(cams, dict) or "event" not in cams:
         raise InputError(source, "needs cameras.event (the event camera and its T_cam_ref)")
-    cameras, T_cam_ref = {}, {}
-    for name, entry in cams.items():
-        if name not in CAMERA_NAMES:
-            continue  # e.g. extra cameras of a calibration: not used here
-        if not isinstance(entry, dict):
-            raise InputError(source, f"cameras.{name} must be an object")
-        cameras[name] = camera_from_json(entry, where=f"{source}: cameras.{name}")
-        if "T_cam_ref" in entry:
-            T_cam_ref[name] = pose_from_json(entry["T_cam_ref"], source, f"cameras.{name}.T_cam_ref")
-        elif name != reference:
-            raise InputError(source, f"cameras.{name} lacks T_cam_ref (points of {reference} -> points of {name}, m)")
+    cameras, T_cam_ref = rig_cameras(data, source, names=CAMERA_NAMES)
     correction = None
     if data.get("depth_correction") is not None:
         from rgbde.calib.depth_correction import DepthCorrection
