@@ -20,7 +20,7 @@ ANGLE_FUNCTIONS = {"deg2rad", "rad2deg", "degrees", "radians"}
 # Not unit conversions: (module, source of the expression) -> why.
 NOT_CONVERSIONS = {
     ("calib/detection.py", "1e-6 * max(s[0], 1e-12)"): "a relative rank tolerance of a singular-value test",
-    ("learn/train.py", "cfg.seed * 1000"): "seeds of the on-the-fly sample streams, not a unit",
+    ("learn/train.py", "cfg.seed * 1000"): "torch seeds of the initial weights and of dropout, not a unit",
 }
 # Files other engineers are writing right now (live tracking, IMU and event-pattern calibration);
 # issue 27 leaves their conversions to them when they land.

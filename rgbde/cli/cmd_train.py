@@ -140,7 +140,8 @@ def _precise_bn(args, out: Path) -> int:
     from rgbde.learn import registry
     from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
     from rgbde.learn.shards import open_dataset
-    from rgbde.learn.train import ArrayDataset, TrainConfig, _split
+    from rgbde.learn.train_config import TrainConfig
+    from rgbde.learn.train_data import ArrayDataset, split_indices
     from rgbde.learn.weights import load_weights, save_weights
 
     model, meta = load_weights(args.weights, kind=args.kind, test_time=False)
@@ -150,7 +151,7 @@ def _precise_bn(args, out: Path) -> int:
         raise InputError(args.data, f"holds {size}x{size} samples; the weights take {meta['input_size']}x"
                                     f"{meta['input_size']}")
     spec = registry.kind_spec(args.kind)
-    train_idx, _ = _split(len(source), TrainConfig.val_fraction, spec.samples_per_background)
+    train_idx, _ = split_indices(len(source), TrainConfig.val_fraction, spec.samples_per_background)
     dataset = ArrayDataset(source, np.asarray(train_idx), spec.input_keys)
     seen = recompute_bn_stats(model, subset_batches(dataset, args.samples, 64, args.seed, 0))
     meta = dict(meta)
