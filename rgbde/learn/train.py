@@ -167,44 +167,11 @@ def _to(x, device, channels_last):
     return x
 
 
-def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val_data=None,
-          on_the_fly: int | None = None, progress: bool = True, stop_after_epochs: int | None = None,
-          dist_: Dist | None = None, object_ref: str | None = None,
-          after_epoch: Callable[[list[dict]], None] | None = None) -> RunResult:
-    """Train ``kind`` with ``cfg``; files go to ``out``; continues a run found there.
+def _training_data(kind: str, cfg: TrainConfig, spec, dist_: Dist, *, data, val_data, on_the_fly, object_ref):
+    """The run's samples: ``(data folders as a list or None, data config, training source, source stats,
+    training set, this rank's validation set)``, every dataset checked against the config and the object."""
+    from rgbde.learn.shards import open_dataset, open_datasets
 
-    Args:
-        data: dataset folder (``rgbde dataset``), a list of such folders
-            trained as one (``shards.open_datasets``), or None with ``on_the_fly``.
-        val_data: validation folder; None holds out ``cfg.val_fraction`` of ``data``.
-        on_the_fly: instead of ``data``, generate this many training samples
-            (seed ``cfg.seed``) inside the DataLoader workers, every epoch anew
-            from the same indices (so the same samples each epoch).
-        object_ref: the object (``rgbde.assets.load_object`` ref) of the
-            on-the-fly samples; with ``data``, if given, it must be the object
-            the shards show (the weights record the data's object either way).
-        stop_after_epochs: stop after this many epochs *of this call* (tests,
-            time-boxed runs); the run stays resumable.
-        after_epoch: called on the main process with the log rows so far after
-            each epoch's checkpoint and ``log.csv`` are written (``rgbde train``
-            draws ``loss.png`` with ``rgbde.viz.plots.loss_curve_plot`` there:
-            this module returns data and draws nothing).
-    """
-    import torch
-    from torch.utils.data import DataLoader
-
-    from rgbde.learn import weights as weights_mod
-    from rgbde.learn.shards import default_object_identity, open_dataset, open_datasets
-
-    spec = registry.kind_spec(kind)
-    dist_ = dist_ or init_distributed()
-    out = Path(out)
-    if cfg.threads:
-        torch.set_num_threads(int(cfg.threads))
-    device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0"))) if torch.cuda.is_available() \
-        else torch.device("cpu")
-
-    # ---- data
     data_cfg = run_data_config(kind, cfg)
     stats = None
     if on_the_fly:
@@ -240,6 +207,49 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
     val_idx = val_idx[dist_.rank::dist_.world]
     train_set = ArrayDataset(source, train_idx, spec.input_keys)
     val_set = ArrayDataset(val_source, val_idx, spec.input_keys)
+    return data, data_cfg, source, stats, train_set, val_set
+
+
+def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val_data=None,
+          on_the_fly: int | None = None, progress: bool = True, stop_after_epochs: int | None = None,
+          dist_: Dist | None = None, object_ref: str | None = None,
+          after_epoch: Callable[[list[dict]], None] | None = None) -> RunResult:
+    """Train ``kind`` with ``cfg``; files go to ``out``; continues a run found there.
+
+    Args:
+        data: dataset folder (``rgbde dataset``), a list of such folders
+            trained as one (``shards.open_datasets``), or None with ``on_the_fly``.
+        val_data: validation folder; None holds out ``cfg.val_fraction`` of ``data``.
+        on_the_fly: instead of ``data``, generate this many training samples
+            (seed ``cfg.seed``) inside the DataLoader workers, every epoch anew
+            from the same indices (so the same samples each epoch).
+        object_ref: the object (``rgbde.assets.load_object`` ref) of the
+            on-the-fly samples; with ``data``, if given, it must be the object
+            the shards show (the weights record the data's object either way).
+        stop_after_epochs: stop after this many epochs *of this call* (tests,
+            time-boxed runs); the run stays resumable.
+        after_epoch: called on the main process with the log rows so far after
+            each epoch's checkpoint and ``log.csv`` are written (``rgbde train``
+            draws ``loss.png`` with ``rgbde.viz.plots.loss_curve_plot`` there:
+            this module returns data and draws nothing).
+    """
+    import torch
+    from torch.utils.data import DataLoader
+
+    from rgbde.learn import weights as weights_mod
+    from rgbde.learn.shards import default_object_identity
+
+    spec = registry.kind_spec(kind)
+    dist_ = dist_ or init_distributed()
+    out = Path(out)
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0"))) if torch.cuda.is_available() \
+        else torch.device("cpu")
+
+    # ---- data
+    data, data_cfg, source, stats, train_set, val_set = _training_data(
+        kind, cfg, spec, dist_, data=data, val_data=val_data, on_the_fly=on_the_fly, object_ref=object_ref)
     # Workers that render (on the fly) must not inherit this process's OpenGL context: spawn them.
     mp_context = "spawn" if (on_the_fly and cfg.num_workers > 0) else None
     val_loader = DataLoader(val_set, batch_size=max(1, cfg.batch_size // dist_.world), shuffle=False,
@@ -277,7 +287,7 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
                 "data_config": registry.config_to_dict(data_cfg),
                 "data": None if data is None else [str(Path(d).resolve()) for d in data],
                 "val_data": None if val_data is None else str(Path(val_data).resolve()),
-                "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_idx)),
+                "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_set)),
                 "datasets": None if data is None else list(source.parts), "object": source.object}
     rows: list[dict] = []
     start_epoch, best = 0, math.inf
