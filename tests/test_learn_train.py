@@ -342,7 +342,7 @@ def test_shipped_training_configs_load():
     assert files
     for f in files:
         cfg = train_config(f)
-        assert cfg.data_scale == "cpu" and cfg.threads == 1
+        assert cfg.data_scale in ("cpu", "cpu-real") and cfg.threads == 1
 
 
 @pytest.mark.filterwarnings("ignore:precision bf16 on a CPU without native bfloat16")  # tested on its own below
