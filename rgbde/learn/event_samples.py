@@ -337,7 +337,7 @@ class _SampleEffects:
         """``(frames, times)`` with the flicker applied at 12 samples per period, between renders linearly."""
         if self.flicker is None:
             return frames, times
-        from rgbde.synth.real_scene import interpolated_luminance
+        from rgbde.synth.intensity import interpolated_luminance
 
         spacing = self.flicker.sample_spacing_s() * US_PER_S
         t0, t1 = int(times[0]), int(times[-1])

@@ -383,7 +383,7 @@ class _PairEffects:
     def observe(self, render, cfg: FrameDataConfig, camera, window: CropWindow):
         from rgbde.render.renderer import RenderResult
         from rgbde.synth.depth_artifacts import T_depth_rgb, apply_depth_artifacts
-        from rgbde.synth.sequence import luminance
+        from rgbde.synth.intensity import luminance
 
         T_next = self.pose_at(1.0)
         main = render(T_next, self.extras(T_next))

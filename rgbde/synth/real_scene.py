@@ -21,6 +21,7 @@ from rgbde.geometry.conventions import US_PER_MS, US_PER_S, s_from_us
 from rgbde.synth.depth_artifacts import DepthArtifacts, T_depth_rgb, apply_depth_artifacts
 from rgbde.synth.distractor import Distractor, draw_distractor, rectangle_mesh
 from rgbde.synth.hand import Hand, draw_grasp
+from rgbde.synth.intensity import luminance
 from rgbde.synth.lighting import Lighting, apply_gain, draw_lighting
 from rgbde.synth.realism import RealismConfig
 from rgbde.rig import Rig
@@ -185,8 +186,6 @@ class RealScene:
             seen = self.renderer.render(self.obj.mesh, T_obj, camera, ambient_ratio=ambient_ratio,
                                         background=background_at(int(round(t_depth))),
                                         extras=self.extras(t_depth, T_dep)).depth
-        from rgbde.synth.sequence import luminance
-
         return apply_depth_artifacts(depth, z_true, luminance(rgb), camera, self.depth_rng, self.artifacts,
                                      depth_seen=seen)
 
@@ -227,13 +226,3 @@ def _banded_blur(render, t_s: float, height: int, readout_s: float, bands: int, 
         return acc / n_sub
     exposure = step_s * (n_sub - 1)
     return rolling_shutter_image(render, t_s, height, readout_s, bands, exposure_s=exposure, subframes=n_sub)
-
-
-def interpolated_luminance(lum: dict, render_times: np.ndarray, t_us: int) -> np.ndarray:
-    """The luminance at ``t_us`` linearly interpolated between the bracketing renders (``lum[t]``)."""
-    if t_us in lum:
-        return lum[t_us]
-    k = int(np.searchsorted(render_times, t_us))
-    a, b = int(render_times[k - 1]), int(render_times[k])
-    w = np.float32((t_us - a) / (b - a))
-    return (1 - w) * lum[a] + w * lum[b]

@@ -31,6 +31,7 @@ from rgbde.assets import background_photo, background_photos, load_object
 from rgbde.geometry import compose
 from rgbde.geometry.conventions import US_PER_S, s_from_us
 from rgbde.rig import Rig, default_rig
+from rgbde.synth.intensity import interpolated_luminance, luminance  # noqa: F401 (luminance: public here too)
 from rgbde.synth.kinect_depth import KinectDepthModel, calibrated_correction
 from rgbde.synth.realism import CLEAN, RealismConfig
 from rgbde.synth.trajectory import motion_trajectory, random_trajectory
@@ -104,11 +105,6 @@ def _with_background_samples(times: np.ndarray, config: SequenceConfig, t0_us: i
     return np.unique(np.concatenate([times, grid]))
 
 
-def luminance(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 RGB -> (H, W) float32 linear-ish intensity in [0, 1] (Rec. 601 weights)."""
-    return (rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)) / 255.0
-
-
 def motion_sample_times(poses_fn, camera, points_obj: np.ndarray, t0_us: int, t1_us: int, *,
                         max_px: float = 0.5, max_steps: int = 200, probes: int = 8) -> np.ndarray:
     """Sample times over ``[t0_us, t1_us]`` so no object point moves more than ``max_px`` between samples.
@@ -163,7 +159,7 @@ def simulate_sequence(path: str | os.PathLike, config: SequenceConfig = Sequence
     from rgbde.events.simulator import EventSimulator
     from rgbde.io import H5SequenceWriter
     from rgbde.render import Background, Renderer
-    from rgbde.synth.real_scene import RealScene, interpolated_luminance
+    from rgbde.synth.real_scene import RealScene
 
     rig = default_rig() if rig is None else rig
     rng = np.random.default_rng(config.seed)
