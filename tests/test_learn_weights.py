@@ -81,7 +81,11 @@ def test_validate_reports_the_keys_and_zero_delta(weights, tmp_path):
     from rgbde.learn.validate import validate
 
     path, _ = weights
-    r = validate("event", samples=4, seed=1, weights=path, progress=False, plot=tmp_path / "deltas.png")
+    from rgbde.viz.plots import validation_plots
+
+    r = validate("event", samples=4, seed=1, weights=path, progress=False, return_deltas=True)
+    assert r["deltas"]["pred"].shape == r["deltas"]["true"].shape == (4, 6)
+    validation_plots(r, tmp_path / "deltas.png")
     assert (tmp_path / "deltas.png").read_bytes()[:4] == b"\x89PNG"
     assert set(r["per_axis"]) == {"tx", "ty", "tz", "rx", "ry", "rz"}
     for key in ("trans_err_mm", "rot_err_deg", "zero_trans_err_mm", "zero_rot_err_deg"):
@@ -133,3 +137,13 @@ def test_validate_cli_prints_and_plots_the_breakdown(weights, capsys, tmp_path):
         assert f"by {factor} (network / zero delta):" in out
     for png in ("deltas.png", "deltas_breakdown.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png in out
+
+
+def test_validate_cli_draws_its_plots_outside_the_library(tmp_path):
+    """``rgbde validate --plot --breakdown`` draws both PNGs (learn returns data, the CLI draws it)."""
+    from rgbde.cli.main import main
+
+    plot = tmp_path / "v.png"
+    assert main(["validate", "frame", "--samples", "4", "--plot", str(plot), "--breakdown", "--no-progress"]) == 0
+    for path in (plot, tmp_path / "v_breakdown.png"):
+        assert path.read_bytes()[:4] == b"\x89PNG"

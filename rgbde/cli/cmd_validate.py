@@ -43,12 +43,17 @@ def run(args: argparse.Namespace) -> int:
 
     with OutputPlan(inputs={"--weights": args.weights, "--object": args.object}, overwrite=args.overwrite) as plan:
         plot = None if args.plot is None else plan.file(args.plot, "--plot")
-        if plot is not None and args.breakdown:  # validate draws it beside the plot it is given
+        if plot is not None and args.breakdown:  # drawn beside the plot
             plan.file(breakdown_plot_path(args.plot), "--plot (its _breakdown.png)",
                       temporary=breakdown_plot_path(plot))
         r = validate(args.kind, samples=args.samples, seed=args.seed, weights=args.weights,
-                     progress=not (args.no_progress or args.json), plot=plot,
+                     progress=not (args.no_progress or args.json), return_deltas=plot is not None,
                      breakdown=args.breakdown, object_ref=args.object, realism=args.realism)
+        if plot is not None:
+            from rgbde.viz.plots import validation_plots
+
+            validation_plots(r, plot, breakdown_path=breakdown_plot_path(plot) if args.breakdown else None)
+            r.pop("deltas")
     if args.json:
         print(json.dumps(r, sort_keys=True))
     else:

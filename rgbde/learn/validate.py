@@ -78,13 +78,13 @@ def error_breakdown(errors: dict[str, np.ndarray], factors: dict[str, np.ndarray
 
 
 def breakdown_plot_path(plot: str | os.PathLike) -> Path:
-    """Where ``validate(..., plot=PNG, breakdown=True)`` draws the breakdown: ``<PNG stem>_breakdown.png``."""
+    """Where ``rgbde validate --plot PNG --breakdown`` draws the breakdown: ``<PNG stem>_breakdown.png``."""
     plot = Path(plot)
     return plot.with_name(plot.stem + "_breakdown.png")
 
 
 def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike | None = None,
-             batch_size: int = 32, progress: bool = True, plot: str | os.PathLike | None = None,
+             batch_size: int = 32, progress: bool = True, return_deltas: bool = False,
              breakdown: bool = False, object_ref: str | None = None, realism: str = "stored") -> dict:
     """Errors of ``weights`` (default: the shipped ones) and of zero-delta on fresh samples.
 
@@ -96,11 +96,12 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     ``zero_rot_err_deg`` (means over the samples), medians, ``per_axis``
     (``per_axis_errors``), ``samples``, ``seed``, ``kind``, ``weights`` and
     ``test_time`` (the weights' test-time mode, ``rgbde.learn.test_time``).
-    ``plot``: also write a PNG of predicted vs true delta, one panel per axis.
+    ``return_deltas``: also ``"deltas"``, ``{"pred": (N, 6), "true": (N, 6)}``
+    float64 delta components [mm, deg] (numpy arrays, not JSON: pop them
+    before printing); ``rgbde.viz.plots.validation_plots`` draws them.
     ``breakdown``: also ``"breakdown"``, ``error_breakdown`` of the four errors by
     ``translation_mm`` and ``rotation_deg`` (true magnitudes) and the kind's
-    ``info_factors``. The samples are the same with or without it. With
-    ``plot`` as well, ``<plot stem>_breakdown.png`` draws the breakdown.
+    ``info_factors``. The samples are the same with or without it.
     ``realism``: ``"stored"`` draws the samples with the weights' own data
     config; ``"real"`` with the real-world effects of
     ``registry.REALISM_OVERRIDES`` on top of it (the held-out check for
@@ -152,11 +153,6 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
     t_mm, r_deg = delta_errors(pred, label, spec.trans_range_m, spec.rot_range_rad)
     z_mm, z_deg = delta_errors(np.zeros_like(label), label, spec.trans_range_m, spec.rot_range_rad)
     per_axis = per_axis_errors(pred, label, spec)
-    if plot is not None:
-        from rgbde.viz.plots import delta_scatter_plot
-
-        delta_scatter_plot(delta_components(pred, spec), delta_components(label, spec), per_axis, plot,
-                           title=f"{kind} net on {len(label)} fresh samples (seed {seed})")
     result = {
         "kind": kind,
         "realism": realism,
@@ -182,9 +178,6 @@ def validate(kind: str, *, samples: int, seed: int, weights: str | os.PathLike |
         factors.update({f: np.array([info[f] for info in infos], dtype=np.float64) for f in spec.info_factors})
         result["breakdown"] = error_breakdown({"trans_err_mm": t_mm, "rot_err_deg": r_deg, "zero_trans_err_mm": z_mm,
                                                "zero_rot_err_deg": z_deg}, factors)
-        if plot is not None:
-            from rgbde.viz.plots import error_breakdown_plot
-
-            error_breakdown_plot(result["breakdown"], breakdown_plot_path(plot),
-                                 title=f"{kind} net on {len(label)} fresh samples (seed {seed}), by factor")
+    if return_deltas:
+        result["deltas"] = {"pred": delta_components(pred, spec), "true": delta_components(label, spec)}
     return result

@@ -159,3 +159,16 @@ def error_breakdown_plot(breakdown: dict, path: str | os.PathLike, *, title: str
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
+
+
+def validation_plots(result: dict, path: str | os.PathLike, *, breakdown_path: str | os.PathLike | None = None) -> None:
+    """Draw a ``rgbde.learn.validate.validate(..., return_deltas=True)`` result.
+
+    ``path``: predicted vs true delta per axis; ``breakdown_path``: the errors
+    by factor (needs the result's ``"breakdown"``).
+    """
+    what = f"{result['kind']} net on {result['samples']} fresh samples (seed {result['seed']})"
+    deltas = result["deltas"]
+    delta_scatter_plot(deltas["pred"], deltas["true"], result["per_axis"], path, title=what)
+    if breakdown_path is not None:
+        error_breakdown_plot(result["breakdown"], breakdown_path, title=f"{what}, by factor")
