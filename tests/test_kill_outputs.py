@@ -47,6 +47,9 @@ CASES = {
                  "s.h5", 2.0),
     "export": (["export", "event"], "e.onnx", 4.0),
     "convert": (["convert", "--sensor-size", "346", "260"], "ev.h5", 1.5),
+    "calibrate": (["calibrate", "intrinsics", "--images",
+                   str(Path(__file__).parent / "data" / "calib" / "boofcv_sony_hx5v_chess" / "*.jpg"),
+                   "--board", "6x4", "--square", "0.03"], "cam.json", 3.0),
 }
 
 
@@ -68,5 +71,9 @@ def test_a_killed_run_is_redone_to_the_same_bytes_and_leaves_nothing(case, tmp_p
     assert main([*argv, "--out", str(dir_ / name), "--overwrite"]) == 0  # the killed run may have finished
     if held:  # killed while holding its lock: the next run takes it over, saying so
         assert f"taking over the lock {dir_ / f'.{name}.lock'}" in capsys.readouterr().err
-    assert (dir_ / name).read_bytes() == (ref_dir / name).read_bytes(), f"killed {delay:.2f} s after the lock"
-    assert sorted(p.name for p in dir_.iterdir()) == [name], f"killed {delay:.2f} s after the lock"
+    # Every output of the command (calibrate writes a YAML twin and a report beside its JSON), no more.
+    made = sorted(p.name for p in ref_dir.iterdir())
+    assert name in made
+    assert sorted(p.name for p in dir_.iterdir()) == made, f"killed {delay:.2f} s after the lock"
+    for out in made:
+        assert (dir_ / out).read_bytes() == (ref_dir / out).read_bytes(), f"{out}: killed {delay:.2f} s after the lock"
