@@ -17,7 +17,7 @@ def test_sigterm_during_simulation_leaves_no_partial_or_temporary_file(tmp_path,
                                 stdout=subprocess.DEVNULL, stderr=err)  # the child holds its own copy
     try:
         deadline = time.monotonic() + 120
-        while not list(tmp_path.glob(".seq.h5.tmp-*")):  # the writer has started
+        while not list(tmp_path.glob(".*seq.h5.tmp-*")):  # the writer has started (its temporary, however nested)
             assert proc.poll() is None, "the simulation ended before it could be interrupted"
             assert time.monotonic() < deadline, "no temporary file appeared"
             time.sleep(0.05)
