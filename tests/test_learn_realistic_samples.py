@@ -126,13 +126,17 @@ def test_depth_artifacts_only_remove_or_mix_depth(ctx):
 def test_validate_under_realism_reports_it_and_refuses_an_unknown_mode():
     from rgbde.learn.validate import validate
 
-    r = validate("frame", samples=4, seed=9, progress=False, realism="real")
-    assert r["realism"] == "real" and r["samples"] == 4
-    stored = validate("frame", samples=4, seed=9, progress=False)
-    assert stored["zero_trans_err_mm"] != r["zero_trans_err_mm"] or stored["trans_err_mm"] != r["trans_err_mm"]
-    # The shipped weights were trained without effects: "clean" is their stored config.
+    real = validate("frame", samples=4, seed=9, progress=False, realism="real")
     clean = validate("frame", samples=4, seed=9, progress=False, realism="clean")
-    assert clean["trans_err_mm"] == stored["trans_err_mm"] and clean["rot_err_deg"] == stored["rot_err_deg"]
+    assert real["realism"] == "real" and real["samples"] == 4
+    assert (clean["trans_err_mm"], clean["rot_err_deg"]) != (real["trans_err_mm"], real["rot_err_deg"])
+    # "stored" is the weights' own config: "real" for weights trained with the effects, else "clean".
+    from rgbde.learn.weights import read_metadata, shipped_path
+
+    stored = validate("frame", samples=4, seed=9, progress=False)
+    trained_real = read_metadata(shipped_path("frame"))["data_config"].get("hand3d_prob", 0.0) > 0
+    same = real if trained_real else clean
+    assert (stored["trans_err_mm"], stored["rot_err_deg"]) == (same["trans_err_mm"], same["rot_err_deg"])
     with pytest.raises(InputError):
         validate("frame", samples=4, seed=9, progress=False, realism="sometimes")
 

@@ -51,7 +51,8 @@ BOUNDS = {"event": (0.3, 0.35), "frame": (0.7, 0.5)}  # measured: event 0.39 / 0
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_shipped_weights_beat_no_motion_on_a_fixed_seed(kind):
-    r = validate(kind, samples=24, seed=123, progress=False)
+    r = validate(kind, samples=24, seed=123, progress=False, realism="clean")  # the same samples whatever the
+    # weights were trained on (the realistic fine-tuning's data config adds effects)
     trans, rot = BOUNDS[kind]
     assert r["samples"] == 24 and r["weights"] == str(shipped_path(kind))
     assert r["trans_reduction"] > trans, r
