@@ -10,11 +10,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Cycles that stand today in files other engineers own (issue 27 lists them as left to do).
-# A new cycle fails the test; so does one of these once it is gone (delete it here then).
-KNOWN_CYCLES = {
-    frozenset({"rgbde.cli.cmd_evaluate", "rgbde.cli.cmd_track"}),  # cmd_track: live tracking's
-}
+# Cycles allowed to stand (none today). A new cycle fails the test; so does one of these once it is gone.
+KNOWN_CYCLES: set[frozenset] = set()
 
 
 def _lint_imports() -> str:

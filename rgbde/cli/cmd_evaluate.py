@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.cli import arg_types
+from rgbde.cli.tracker_options import tracker_from_args as _factory
 from rgbde.errors import InputError
 from rgbde.geometry.conventions import mm_from_m
 
@@ -95,13 +96,6 @@ def _weights_args(p) -> None:
                         "else min(2, cores))")
 
 
-def _factory(name: str, args):
-    from rgbde.track.factory import tracker_factory
-
-    return tracker_factory(name, weights=_weights(args), backend=args.backend, threads=args.threads,
-                           object_ref=args.object)
-
-
 def _open(path: Path, args):
     """The sequence at ``path``, refused if it was simulated with another object than ``--object``."""
     from rgbde.assets import load_object
@@ -124,10 +118,6 @@ def _inputs(args) -> dict:
     """The files and folders a tracking command reads (rgbde/io/outputs.py: no output may be one of them)."""
     return {"--data": args.data, "--event-weights": args.event_weights, "--frame-weights": args.frame_weights,
             "--object": args.object}
-
-
-def _weights(args) -> dict:
-    return {k: v for k, v in (("event", args.event_weights), ("frame", args.frame_weights)) if v is not None}
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

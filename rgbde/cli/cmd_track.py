@@ -62,12 +62,13 @@ def _init_pose(path: Path) -> np.ndarray:
 
 def run_live(args: argparse.Namespace) -> int:
     from rgbde.assets import load_object
-    from rgbde.cli.cmd_evaluate import _factory
+    from rgbde.cli.tracker_options import tracker_from_args as _factory
     from rgbde.cli.cmd_record import load_rig_json
     from rgbde.io.outputs import OutputPlan
     from rgbde.live.record import LiveRecorder, check_rig_against
     from rgbde.live.sources import open_event_source, open_kinect
-    from rgbde.live.track import SOCKET_SPEC, PoseSocket, Viewer, live_clock, track_live
+    from rgbde.live.track import SOCKET_SPEC, PoseSocket, live_clock, track_live
+    from rgbde.viz.live_view import Viewer
 
     from rgbde.live.record import is_recording, recording_inputs
 

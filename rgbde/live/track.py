@@ -12,7 +12,7 @@ viewer's key) puts it back there on the next frame.
 
 Each pose goes to ``sinks``: ``PoseSocket`` writes one JSON line per pose
 (``{"frame", "t_us", "host_t_us", "latency_ms", "T_rgb_obj"}``) to a local
-UDP or TCP address; ``Viewer`` draws the overlay with the frame rate and the
+UDP or TCP address; ``rgbde.viz.live_view.Viewer`` draws the overlay with the frame rate and the
 latency (OpenCV; off in tests).
 """
 
@@ -200,49 +200,10 @@ def track_live(tracker, kinect, events, *, clock: RigClock, T_init: np.ndarray |
     return report
 
 
-class Viewer:
-    """An OpenCV window: the frame, the tracked object's outline, frames per second and latency.
-    Keys: ``r`` re-initialises the tracker at the initial pose, ``q`` / Esc quits."""
-
-    def __init__(self, rgb_camera, mesh, *, title: str = "rgbde track --live"):
-        import cv2
-
-        from rgbde.render import Renderer
-
-        self.cv2, self.title = cv2, title
-        self.scale = min(1.0, 960.0 / rgb_camera.width)
-        self.camera = rgb_camera.scaled(self.scale)
-        self.mesh, self.renderer = mesh, Renderer()
-        self.quit = False
-        self._times: list[float] = []
-        try:
-            cv2.namedWindow(title, cv2.WINDOW_AUTOSIZE)
-        except cv2.error as exc:
-            raise InputError("--view", f"no window can be opened here ({str(exc).strip().splitlines()[-1]})") from None
-
-    def show(self, rgb: np.ndarray, T: np.ndarray, latency_ms: float) -> bool:
-        """Draw; True when the user asked to re-initialise."""
-        from rgbde.viz.video import _outline
-
-        cv2 = self.cv2
-        img = cv2.resize(np.asarray(rgb), (self.camera.width, self.camera.height), interpolation=cv2.INTER_AREA)
-        if np.all(np.isfinite(T)) and T[2, 3] > 0:
-            _outline(img, self.renderer.render(self.mesh, T, self.camera).mask, (0, 255, 0))
-        now = time.perf_counter()
-        self._times = [t for t in self._times if now - t < 1.0] + [now]
-        cv2.putText(img, f"{len(self._times)} fps  latency {latency_ms:.0f} ms  [r] re-init  [q] quit",
-                    (10, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 0), 2)
-        cv2.imshow(self.title, np.ascontiguousarray(img[..., ::-1]))
-        key = cv2.waitKey(1) & 0xFF
-        if key in (ord("q"), 27):
-            self.quit = True
-        return key == ord("r")
-
-
 def live_clock(rig, kinect) -> RigClock:
     """The clock pairing of a live run: a sequence source is already on the event clock (offset 0)."""
     offset = 0 if kinect.kind == "sequence" else (None if rig is None else rig.sync.offset_us)
     return RigClock(OnlineClockFit("kinect"), OnlineClockFit("events"), offset_us=offset)
 
 
-__all__ = ["LiveReport", "PoseSocket", "Viewer", "live_clock", "pose_message", "track_live"]
+__all__ = ["LiveReport", "PoseSocket", "live_clock", "pose_message", "track_live"]

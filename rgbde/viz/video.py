@@ -49,12 +49,12 @@ def overlay_video(seq, runs: dict, path: str | os.PathLike, *, mesh, renderer=No
         for k, i in enumerate(kept):
             rgb, _ = seq.frame(int(i))
             img = cv2.resize(np.asarray(rgb), (cam.width, cam.height), interpolation=cv2.INTER_AREA)
-            _outline(img, renderer.render(mesh, seq.T_rgb_obj[i], cam).mask, (255, 255, 255))
+            outline(img, renderer.render(mesh, seq.T_rgb_obj[i], cam).mask, (255, 255, 255))
             for n, name in enumerate(names):
                 colour = COLOURS[n % len(COLOURS)]
                 T = runs[name].T_est[k]
                 if np.all(np.isfinite(T)) and T[2, 3] > 0:
-                    _outline(img, renderer.render(mesh, T, cam).mask, colour)
+                    outline(img, renderer.render(mesh, T, cam).mask, colour)
                 flag = " FAIL" if runs[name].failed[k] else ""
                 cv2.putText(img, name + flag, (10, 22 + 20 * n), cv2.FONT_HERSHEY_SIMPLEX, 0.55, colour, 2)
             cv2.putText(img, f"frame {int(i)}  ground truth", (10, cam.height - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
@@ -69,7 +69,7 @@ def overlay_video(seq, runs: dict, path: str | os.PathLike, *, mesh, renderer=No
     return path
 
 
-def _outline(img: np.ndarray, mask: np.ndarray, colour) -> None:
+def outline(img: np.ndarray, mask: np.ndarray, colour) -> None:
     import cv2
 
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
