@@ -147,3 +147,44 @@ def test_the_cli_offers_exactly_the_modes_the_loader_knows():
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     mode = next(a for a in sub.choices["test-time"]._actions if a.dest == "mode")
     assert tuple(mode.choices) == TEST_TIME_MODES
+
+
+def test_the_trackers_can_run_another_mode_than_the_files(weights, tmp_path):
+    """``load_net(..., test_time=M)`` runs mode M on both backends (the live cascade's single view of a flip4 file)."""
+    from rgbde.cli.main import main
+    from rgbde.track.backends import load_net
+
+    flip4 = tmp_path / "flip4.safetensors"
+    assert main(["test-time", "event", "--weights", str(weights), "--mode", "flip4", "--out", str(flip4)]) == 0
+    bare, _ = load_weights(flip4, test_time=False)
+    averaged, _ = load_weights(flip4)
+    mirror = with_test_time(bare, "mirror")
+    x = _inputs(1, seed=5)
+    with torch.no_grad():
+        want = {"none": bare(x).numpy()[0], None: averaged(x).numpy()[0], "mirror": mirror(x).numpy()[0]}
+    assert np.abs(want["none"] - want[None]).max() > 1e-3  # the modes differ on this input, so the check has teeth
+    for backend in ("torch", "onnx"):
+        for mode, expected in want.items():
+            net, _ = load_net(flip4, "event", backend=backend, threads=1, test_time=mode)
+            np.testing.assert_allclose(net(x.numpy()), expected, atol=1e-4, err_msg=f"{backend} {mode}")
+    with pytest.raises(InputError, match="unknown test-time mode 'sideways'"):
+        load_net(flip4, "event", backend="torch", test_time="sideways")
+
+
+def test_the_live_cascade_is_the_single_view_event_net_and_two_rgbd_iterations():
+    from types import SimpleNamespace
+
+    from rgbde.geometry import CameraModel
+    from rgbde.learn.test_time import FlipAveraged
+    from rgbde.learn.weights import shipped_path
+    from rgbde.track.factory import LIVE_RGBD_ITERATIONS, tracker_factory
+
+    cam = CameraModel(fx=300.0, fy=300.0, cx=160.0, cy=120.0, width=320, height=240)
+    seq = SimpleNamespace(rgb_camera=cam, event_camera=cam, T_event_rgb=np.eye(4))
+    live = tracker_factory("cascade-live", backend="torch", threads=1)(seq)
+    ref = tracker_factory("cascade", backend="torch", threads=1)(seq)
+    assert live.name == "cascade-live" and ref.name == "cascade"
+    assert live.iterations == LIVE_RGBD_ITERATIONS == 2 and ref.iterations == 3
+    assert read_metadata(shipped_path("event")).get("test_time") == "flip4"
+    assert isinstance(ref.event_predictor.net.model, FlipAveraged)
+    assert not isinstance(live.event_predictor.net.model, FlipAveraged)

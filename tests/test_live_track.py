@@ -43,13 +43,13 @@ def test_live_poses_equal_offline_tracking(seq_path, tmp_path, capsys):
     server = serve(seq_path, port, "--speed", "0.1")  # 5 s: the tracker keeps up with several frames
     out = tmp_path / "poses.npy"
     rc = main(["track", "--live", "--kinect", str(seq_path), "--speed", "0.1", "--events", f"tcp://127.0.0.1:{port}",
-               "--tracker", "cascade", "--threads", "1", "--out", str(out), "--json", "--max-event-wait-ms", "5000",
+               "--threads", "1", "--out", str(out), "--json", "--max-event-wait-ms", "5000",
                "--poses-to", f"udp://127.0.0.1:{listener.getsockname()[1]}"])
     server.wait(timeout=30)
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     summary = json.loads(captured.out)
-    assert summary["protocol"] == "continuous"  # the live default
+    assert summary["protocol"] == "continuous" and summary["tracker"] == "cascade-live"  # the live defaults
     idx = np.array(summary["frame_index"])
     poses = np.load(out)
     with load_sequence(seq_path) as seq:
@@ -60,7 +60,7 @@ def test_live_poses_equal_offline_tracking(seq_path, tmp_path, capsys):
         assert summary["frames"] >= n - 1
         np.testing.assert_array_equal(summary["t_us"], np.asarray(seq.frame_t_us)[idx])
         # offline: the same frames and events, through the same streaming tracker
-        tracker = tracker_factory("cascade", threads=1)(seq)
+        tracker = tracker_factory("cascade-live", threads=1)(seq)
         ref = replay(tracker, seq, realtime=False, frames=idx, continuous=True)
     np.testing.assert_array_equal(ref.frame_index, idx)
     np.testing.assert_allclose(poses, ref.poses, atol=1e-9)

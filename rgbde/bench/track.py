@@ -17,8 +17,10 @@ correction) are timed on the fast path (``frame_icp_ms``, ``cascade_icp_ms``,
 with the share of frames whose correction was kept, ``..._accepted``).
 
 Live (``rgbde track --live``, docs/live.md): ``live_cascade_ms`` is the
-median step of the cascade through the streaming tracker with
-``--protocol continuous`` (every frame, as fast as it goes) and
+median step of the live cascade (``cascade-live``: the event net's single
+view, ``LIVE_RGBD_ITERATIONS`` RGB-D iterations) through the streaming
+tracker with ``--protocol continuous`` (every frame, as fast as it goes),
+``live_reference_cascade_ms`` the same for the reference cascade, and
 ``live_latency_p90_ms`` the 90th percentile of arrival -> pose when the same
 sequence is replayed at its recorded rate (a producer thread, newest frame
 first, overtaken frames dropped: ``live_dropped``). ``live_levers`` times the
@@ -37,6 +39,7 @@ import numpy as np
 
 from rgbde.bench.timing import median_ms
 from rgbde.geometry.conventions import mm_from_m, ms_from_s
+from rgbde.track.factory import LIVE_EVENT_TEST_TIME, LIVE_RGBD_ITERATIONS
 
 
 class _InMemory:
@@ -150,33 +153,29 @@ def bench_track(repeats: int = 1, *, seconds: float = 1.0, seed: int = 7, backen
 
 def _live_times(mem) -> dict:
     """``live_cascade_ms``, ``live_latency_p90_ms``, ``live_dropped`` and ``live_levers`` (module docstring)."""
-    from rgbde.learn.weights import load_weights, save_weights, shipped_path
     from rgbde.track.evaluate import track_sequence
     from rgbde.track.learned import CascadeTracker
     from rgbde.track.predictors import load_event_predictor, load_frame_predictor
     from rgbde.track.stream import replay
 
-    def cascade(event_weights=None, iterations=3):
-        return CascadeTracker(load_event_predictor(event_weights, mem.event_camera),
+    def cascade(test_time=None, iterations=3):
+        return CascadeTracker(load_event_predictor(None, mem.event_camera, test_time=test_time),
                               load_frame_predictor(None, mem.rgb_camera), mem.rgb_camera, mem.T_event_rgb,
                               iterations=iterations)
 
     def step_ms(tracker) -> float:
         return float(np.median(replay(tracker, mem, continuous=True).latency_ms[2:]))
 
-    out = {"live_cascade_ms": step_ms(cascade())}
-    rt = replay(cascade(), mem, realtime=True, continuous=True)
+    live = {"test_time": LIVE_EVENT_TEST_TIME, "iterations": LIVE_RGBD_ITERATIONS}
+    out = {"live_cascade_ms": step_ms(cascade(**live)), "live_reference_cascade_ms": step_ms(cascade())}
+    rt = replay(cascade(**live), mem, realtime=True, continuous=True)
     out["live_latency_p90_ms"] = float(np.percentile(rt.latency_ms[1:], 90)) if len(rt.latency_ms) > 1 else None
     out["live_dropped"] = len(rt.dropped)
-    with tempfile.TemporaryDirectory() as d:
-        model, meta = load_weights(shipped_path("event"), kind="event", test_time=False)
-        meta = {k: v for k, v in meta.items() if k != "test_time"}
-        single = save_weights(Path(d) / "event_single_view.safetensors", model, meta)
-        levers = {}
-        for name, kwargs in (("single_view_event_net", {"event_weights": single}),
-                             ("rgbd_iterations_2", {"iterations": 2}), ("rgbd_iterations_1", {"iterations": 1}),
-                             ("single_view_and_iterations_2", {"event_weights": single, "iterations": 2})):
-            levers[name] = {"ms": step_ms(cascade(**kwargs)),
-                            "failures_30fps": int(track_sequence(cascade(**kwargs), mem).failures)}
+    levers = {}
+    for name, kwargs in (("reference", {}), ("single_view_event_net", {"test_time": "none"}),
+                         ("rgbd_iterations_2", {"iterations": 2}), ("rgbd_iterations_1", {"iterations": 1}),
+                         ("single_view_and_iterations_2", {"test_time": "none", "iterations": 2})):
+        levers[name] = {"ms": step_ms(cascade(**kwargs)), "failures_30fps": int(track_sequence(cascade(**kwargs),
+                                                                                                 mem).failures)}
     out["live_levers"] = levers
     return out

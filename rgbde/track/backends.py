@@ -115,13 +115,13 @@ def expand_elu(model_bytes: bytes) -> bytes:
 
 
 @functools.lru_cache(maxsize=8)
-def _onnx_bytes(path: str, size: int, mtime_ns: int) -> tuple[bytes, tuple[str, ...]]:
-    """The ONNX model (bytes) of a weights file, batch 1, and its input names."""
+def _onnx_bytes(path: str, size: int, mtime_ns: int, test_time: str | None) -> tuple[bytes, tuple[str, ...]]:
+    """The ONNX model (bytes) of a weights file, batch 1, and its input names (``test_time``: ``load_net``)."""
     import torch
 
-    from rgbde.learn.weights import example_inputs, load_weights
+    from rgbde.learn.weights import example_inputs
 
-    model, meta = load_weights(path)
+    model, meta = _torch_model(path, None, test_time)
     names = tuple(meta["input_keys"])
     inputs = example_inputs(meta, batch=1)
     buf = io.BytesIO()
@@ -132,13 +132,27 @@ def _onnx_bytes(path: str, size: int, mtime_ns: int) -> tuple[bytes, tuple[str, 
     return expand_elu(buf.getvalue()), names
 
 
-def onnx_model_bytes(weights: str | os.PathLike) -> tuple[bytes, tuple[str, ...]]:
-    """``(onnx bytes, input names)`` for a weights file (exported once per file and process)."""
+def onnx_model_bytes(weights: str | os.PathLike, test_time: str | None = None) -> tuple[bytes, tuple[str, ...]]:
+    """``(onnx bytes, input names)`` for a weights file (exported once per file, mode and process)."""
     p = Path(weights).resolve()
     if not p.is_file():
         raise InputError(p, "no such weights file")
     st = p.stat()
-    return _onnx_bytes(str(p), st.st_size, st.st_mtime_ns)
+    return _onnx_bytes(str(p), st.st_size, st.st_mtime_ns, test_time)
+
+
+def _torch_model(weights, kind: str | None, test_time: str | None):
+    """``(model, meta)`` wrapped for ``test_time`` (None: the file's own test-time mode)."""
+    from rgbde.learn.test_time import TEST_TIME_MODES, with_test_time
+    from rgbde.learn.weights import load_weights
+
+    if test_time is None:
+        return load_weights(weights, kind=kind)
+    if test_time not in TEST_TIME_MODES:
+        raise InputError("test_time", f"unknown test-time mode {test_time!r}; expected one of "
+                                      f"{', '.join(TEST_TIME_MODES)}")
+    model, meta = load_weights(weights, kind=kind, test_time=False)
+    return with_test_time(model, test_time), meta
 
 
 class OnnxNet:
@@ -146,10 +160,10 @@ class OnnxNet:
 
     backend = "onnx"
 
-    def __init__(self, weights: str | os.PathLike, *, threads: int | None = None):
+    def __init__(self, weights: str | os.PathLike, *, threads: int | None = None, test_time: str | None = None):
         import onnxruntime as ort
 
-        model_bytes, self.names = onnx_model_bytes(weights)
+        model_bytes, self.names = onnx_model_bytes(weights, test_time)
         opts = ort.SessionOptions()
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.intra_op_num_threads = int(threads or default_threads())
@@ -164,15 +178,20 @@ class OnnxNet:
         return self.session.run(None, feed)[0][0].astype(np.float64)
 
 
-def load_net(weights: str | os.PathLike, kind: str, *, backend: str = DEFAULT_BACKEND, threads: int | None = None):
-    """``(net, meta)`` for a weights file of ``kind`` on ``backend`` (``torch`` or ``onnx``)."""
-    from rgbde.learn.weights import checked_metadata, load_weights
+def load_net(weights: str | os.PathLike, kind: str, *, backend: str = DEFAULT_BACKEND, threads: int | None = None,
+             test_time: str | None = None):
+    """``(net, meta)`` for a weights file of ``kind`` on ``backend`` (``torch`` or ``onnx``).
+
+    ``test_time``: the view averaging to run (``rgbde.learn.test_time`` modes;
+    ``"none"`` is the bare net, one pass); None runs the file's own mode.
+    """
+    from rgbde.learn.weights import checked_metadata
 
     if backend not in BACKENDS:
         raise InputError("backend", f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     if backend == "torch":
-        model, meta = load_weights(weights, kind=kind)
+        model, meta = _torch_model(weights, kind, test_time)
         return TorchNet(model, threads=threads), meta
-    # The ONNX model is exported once per file (cached); later trackers only read the metadata.
+    # The ONNX model is exported once per file and mode (cached); later trackers only read the metadata.
     meta = checked_metadata(weights, kind=kind)
-    return OnnxNet(weights, threads=threads), meta
+    return OnnxNet(weights, threads=threads, test_time=test_time), meta

@@ -1,9 +1,14 @@
-"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``, ``frame+icp``, ``cascade+icp``.
+"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``, ``cascade-live``, ``frame+icp``,
+``cascade+icp``.
 
 The learned trackers load the shipped weights (``rgbde/weights/``) or the ones
 given; each factory returns a fresh tracker for a sequence (its cameras and
 extrinsics come from the sequence). ``NAME+icp`` is tracker ``NAME`` followed
 by a checked ICP correction of its pose (``rgbde.track.refine``).
+``cascade-live`` is the cascade as ``rgbde track --live`` runs it: the event
+net's single view (no test-time averaging) and ``LIVE_RGBD_ITERATIONS`` RGB-D
+iterations, for a step inside a camera's frame budget (docs/live.md gives its
+speed and its failures beside the cascade's).
 """
 
 from __future__ import annotations
@@ -11,7 +16,11 @@ from __future__ import annotations
 from rgbde.errors import InputError
 from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
 
-TRACKERS = ("frame", "event", "cascade", "icp", "frame+icp", "cascade+icp")
+TRACKERS = ("frame", "event", "cascade", "cascade-live", "icp", "frame+icp", "cascade+icp")
+
+#: The live cascade's event-net view averaging and RGB-D iterations (the reference cascade: the file's mode, 3).
+LIVE_EVENT_TEST_TIME = "none"
+LIVE_RGBD_ITERATIONS = 2
 
 
 def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DEFAULT_BACKEND,
@@ -50,7 +59,7 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
             return IcpTracker(obj.mesh, obj.diameter_m, seq.rgb_camera)
 
         return make_icp
-    if name in ("frame", "event", "cascade"):
+    if name in ("frame", "event", "cascade", "cascade-live"):
         from rgbde.track.learned import CascadeTracker, EventTracker, FrameTracker
         from rgbde.track.predictors import load_event_predictor, load_frame_predictor
 
@@ -60,11 +69,16 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
             if name == "frame":
                 return FrameTracker(load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
                                     seq.rgb_camera)
-            ev = load_event_predictor(weights.get("event"), seq.event_camera, **opts)
+            live = name == "cascade-live"
+            ev = load_event_predictor(weights.get("event"), seq.event_camera, **opts,
+                                      test_time=LIVE_EVENT_TEST_TIME if live else None)
             if name == "event":
                 return EventTracker(ev, seq.rgb_camera, seq.T_event_rgb)
-            return CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
-                                  seq.rgb_camera, seq.T_event_rgb)
+            tracker = CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
+                                     seq.rgb_camera, seq.T_event_rgb,
+                                     iterations=LIVE_RGBD_ITERATIONS if live else 3)
+            tracker.name = name
+            return tracker
 
         return make_learned
     raise InputError("trackers", f"unknown tracker {name!r}; expected one of {', '.join(TRACKERS)}")

@@ -108,17 +108,19 @@ class FrameNetPredictor:
 
 
 def load_event_predictor(path, event_camera: CameraModel, *, backend: str = DEFAULT_BACKEND,
-                         threads: int | None = None, object_ref: str | None = None) -> EventNetPredictor:
+                         threads: int | None = None, object_ref: str | None = None,
+                         test_time: str | None = None) -> EventNetPredictor:
     """The event net from ``path`` (default: the shipped weights) on ``backend``.
 
     ``object_ref``: the tracked object (``rgbde.assets.load_object``; default:
     the duck); weights trained for another object are an ``InputError``.
+    ``test_time``: view averaging to run instead of the file's (``load_net``).
     """
     from rgbde.assets import load_object
     from rgbde.learn.weights import check_object, shipped_path
 
     path = path or shipped_path("event")
-    net, meta = load_net(path, "event", backend=backend, threads=threads)
+    net, meta = load_net(path, "event", backend=backend, threads=threads, test_time=test_time)
     check_object(meta, load_object(object_ref), path)
     return EventNetPredictor(net, meta, event_camera)
 
