@@ -10,6 +10,7 @@ import pytest
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, make_pose, matrix_from_rotvec
 from rgbde.recordings import DepthRegistration, register_depth, registration_for
+from rgbde.recordings.registration import MAX_FOOTPRINT_PX
 
 MKV = Path(__file__).parent / "data" / "kinect" / "pyk4a_recording.mkv"
 W, H, F = 80, 60, 70.0
@@ -139,3 +140,70 @@ def test_mug_silhouette_in_depth_matches_the_colour_image(real):
     near = (depth > 0) & (depth < 0.4)
     assert near[390:640, 300:470].mean() > 0.4  # the mug's body is near where measured
     assert not near[100:300, 700:1000].any()  # the window is not
+
+
+# --------------------------------------------------------------------------- the kernel against the first implementation
+
+
+def _scene_with_edges(cam: CameraModel, seed: int) -> np.ndarray:
+    """Noisy slanted wall with boxes in front, holes, NaN and inf: every branch of the corner rule."""
+    rng = np.random.default_rng(seed)
+    xy = cam.undistort_points(cam.pixel_grid())
+    depth = 1.0 / (1.0 - 0.5 * xy[..., 0]) + rng.normal(0.0, 0.01, (cam.height, cam.width))
+    for _ in range(6):  # boxes 0.3-1.2 m in front, some of them beside each other (edges within 3 %)
+        r, c = rng.integers(0, cam.height - 8), rng.integers(0, cam.width - 8)
+        depth[r:r + rng.integers(3, 15), c:c + rng.integers(3, 15)] = rng.uniform(0.3, 1.2)
+    depth[rng.random(depth.shape) < 0.05] = 0.0
+    depth[rng.random(depth.shape) < 0.01] = np.nan
+    depth[rng.random(depth.shape) < 0.005] = np.inf
+    return depth.astype(np.float32)
+
+
+CASES = {  # (depth camera, colour camera, T_rgb_depth)
+    "distorted": (CameraModel(W, H, F, F * 1.01, 40.2, 30.1, "k1k2", (0.12, -0.05)),
+                  CameraModel(100, 70, 85.0, 85.0, 49.5, 34.5, "5", (-0.08, 0.02, 0.001, -0.001, 0.0)),
+                  make_pose(matrix_from_rotvec(np.array([0.01, -0.03, 0.02])), np.array([-0.032, -0.002, 0.004]))),
+    "rational": (CameraModel(W, H, F, F, 39.5, 29.5, "rational", (0.5, -0.02, 1e-4, -1e-4, -0.003, 0.9, 0.09, -0.01)),
+                 CameraModel(W, H, F, F, 39.5, 29.5, "rational", (0.33, -2.5, -2e-4, -1e-4, 1.45, 0.2, -2.3, 1.4)),
+                 make_pose(matrix_from_rotvec(np.array([0.086, 0.0, 0.001])), np.array([-0.032, -0.002, 0.004]))),
+    "pinhole": (PIN, PIN, translated(tx=-0.1, tz=0.02)),
+    # a colour camera 12x finer than the depth camera: footprints clipped at MAX_FOOTPRINT_PX
+    "clipped": (CameraModel(12, 9, 10.5, 10.5, 5.5, 4.0), CameraModel(140, 100, 126.0, 126.0, 69.5, 49.5),
+                translated(tx=-0.01)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_kernel_equals_the_first_implementation(case):
+    from registration_reference import register_depth_reference
+
+    depth_cam, rgb_cam, T = CASES[case]
+    reg = DepthRegistration(depth_cam, rgb_cam, T)
+    for seed in range(3):
+        depth = _scene_with_edges(depth_cam, seed)
+        for d in (depth, depth.astype(np.float64)):
+            np.testing.assert_array_equal(reg(d), register_depth_reference(reg, d))
+    assert reg(np.zeros((depth_cam.height, depth_cam.width))).max() == 0.0
+
+
+def test_kernel_equals_the_first_implementation_on_the_real_frame(real):
+    """The shipped recording: the same registered depth to the bit (the kernel does the same
+    arithmetic in the same order; one-surface corners are projected once for all their pixels)."""
+    from registration_reference import register_depth_reference
+
+    pytest.importorskip("av")
+    from rgbde.recordings import KinectRecording
+
+    rec = KinectRecording(MKV)
+    depth = next(rec.captures(("depth",))).depth.image
+    reg = registration_for(rec.depth_camera, rec.rgb_camera, rec.T_rgb_depth)
+    np.testing.assert_array_equal(real[1], register_depth_reference(reg, depth))
+
+
+def test_clipped_footprints_are_at_most_max_footprint_wide():
+    depth_cam, rgb_cam, T = CASES["clipped"]
+    out = DepthRegistration(depth_cam, rgb_cam, T)(np.full((9, 12), 1.0, np.float32))
+    filled = out[50] > 0
+    runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], filled.astype(int), [0]]))))[::2]
+    # 12 px wide footprints (11 of the 12 in view), each clipped to MAX_FOOTPRINT_PX, gaps between them
+    assert runs.size == 11 and np.all(runs == MAX_FOOTPRINT_PX)

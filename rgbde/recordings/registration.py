@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from numba import njit
 
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, validate_pose
@@ -45,8 +46,9 @@ class DepthRegistration:
     """Warp depth maps of one depth camera into one colour camera.
 
     The back-projection rays of the depth camera's pixel centres and corners
-    are computed once (undistortion is the slow part); each call then costs a
-    few vectorised passes over the valid pixels.
+    are computed once (undistortion is the slow part); each call then runs a
+    compiled kernel (numba) over the depth pixels, fast enough for live use on one
+    core (``scripts/bench_registration.py``; numbers in docs/live.md).
 
     Example:
         >>> import numpy as np
@@ -77,82 +79,148 @@ class DepthRegistration:
         w, h = depth_camera.width, depth_camera.height
         u, v = np.meshgrid(np.arange(w + 1, dtype=np.float64) - 0.5, np.arange(h + 1, dtype=np.float64) - 0.5)
         self._corner_rays = rays(depth_camera, np.stack([u, v], axis=-1))  # (Hd + 1, Wd + 1, 2)
+        self._corner_rays_x = np.ascontiguousarray(self._corner_rays[..., 0])  # each (Hd + 1, Wd + 1), for the kernel
+        self._corner_rays_y = np.ascontiguousarray(self._corner_rays[..., 1])
         c = self._corner_rays  # a pixel centre's ray: the mean of its corners' (within 0.003 px on the Kinect)
         self._rays = 0.25 * (c[:-1, :-1] + c[:-1, 1:] + c[1:, :-1] + c[1:, 1:])  # (Hd, Wd, 2)
-        self._xy_box = _view_box(rgb_camera)
-
-    def _to_rgb(self, rays_xy: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Normalised rays (n, 2) at depths z (n,) in the depth camera -> points (n, 3) in the colour camera [m]."""
-        R, t = self.T_rgb_depth[:3, :3], self.T_rgb_depth[:3, 3]
-        x, y = rays_xy[:, 0] * z, rays_xy[:, 1] * z
-        return np.stack([R[i, 0] * x + R[i, 1] * y + R[i, 2] * z + t[i] for i in range(3)], axis=-1)
+        self._xy_box = np.array(_view_box(rgb_camera))
+        dist = rgb_camera.opencv_distortion()
+        self._projection = np.concatenate([[rgb_camera.fx, rgb_camera.fy, rgb_camera.cx, rgb_camera.cy],
+                                           np.pad(dist, (0, 8 - dist.size))])
 
     def __call__(self, depth_m: np.ndarray) -> np.ndarray:
         """Depth map (Hd, Wd) [m] of the depth camera -> (H, W) float32 [m] in the colour camera.
 
-        The input is not modified; 0 (and NaN) mean "no measurement".
+        The input is not modified; 0 (and NaN, inf) mean "no measurement".
         """
         depth = np.asarray(depth_m)
         dc, rc = self.depth_camera, self.rgb_camera
         if depth.shape != (dc.height, dc.width):
             raise InputError("depth", f"expected shape ({dc.height}, {dc.width}) of the depth camera, "
                                       f"got {depth.shape}")
-        z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float64)  # (Hd, Wd), 0 = none
-        valid = z > 0
-        out = np.full(rc.height * rc.width, np.inf)
-        if not valid.any():
-            return np.zeros((rc.height, rc.width), dtype=np.float32)
-        hd, wd = z.shape
-        zv = z[valid]
-        z_rgb = self._to_rgb(self._rays[valid], zv)[:, 2]
-        # the depths around each corner: pixels (r - 1 .. r, c - 1 .. c) for corner (r, c)
-        zp = np.pad(z, 1)
-        around = (zp[:-1, :-1], zp[:-1, 1:], zp[1:, :-1], zp[1:, 1:])  # each (Hd + 1, Wd + 1)
-        tol = SURFACE_TOLERANCE * z
-        x0, x1, y0, y1 = self._xy_box
-        u_lo = np.full(zv.size, np.inf)
-        v_lo = np.full(zv.size, np.inf)
-        u_hi = np.full(zv.size, -np.inf)
-        v_hi = np.full(zv.size, -np.inf)
-        for dr, dq in ((0, 0), (0, 1), (1, 0), (1, 1)):
-            total = np.zeros_like(z)
-            count = np.zeros_like(z)
-            for a in around:  # mean depth of the corner's pixels on this pixel's surface (itself included)
-                cand = a[dr:dr + hd, dq:dq + wd]
-                same = (cand > 0) & (np.abs(cand - z) <= tol)
-                total += np.where(same, cand, 0.0)
-                count += same
-            zc = total[valid] / count[valid]
-            corner = self._to_rgb(self._corner_rays[dr:dr + hd, dq:dq + wd][valid], zc)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                xn, yn = corner[:, 0] / corner[:, 2], corner[:, 1] / corner[:, 2]
-            inside = (corner[:, 2] > 0) & (xn >= x0) & (xn <= x1) & (yn >= y0) & (yn <= y1)
-            px = rc.project(corner)  # NaN behind the camera
-            px[~inside] = np.nan  # outside the colour view, where a lens polynomial may fold back
-            u_lo, u_hi = np.fmin(u_lo, px[:, 0]), np.fmax(u_hi, px[:, 0])
-            v_lo, v_hi = np.fmin(v_lo, px[:, 1]), np.fmax(v_hi, px[:, 1])
-        ok = (z_rgb > 0) & np.isfinite(u_lo) & np.isfinite(u_hi) & np.isfinite(v_lo) & np.isfinite(v_hi)
-        # colour pixels whose centre lies in [lo, hi]
-        c0 = np.ceil(u_lo[ok]).astype(np.int64)
-        c1 = np.floor(u_hi[ok]).astype(np.int64)
-        r0 = np.ceil(v_lo[ok]).astype(np.int64)
-        r1 = np.floor(v_hi[ok]).astype(np.int64)
-        zk = z_rgb[ok]
-        c0, r0 = np.maximum(c0, 0), np.maximum(r0, 0)
-        c1, r1 = np.minimum(c1, rc.width - 1), np.minimum(r1, rc.height - 1)
-        keep = (c1 >= c0) & (r1 >= r0)
-        c0, c1, r0, r1, zk = c0[keep], c1[keep], r0[keep], r1[keep], zk[keep]
-        if zk.size == 0:
-            return np.zeros((rc.height, rc.width), dtype=np.float32)
-        span_c = min(int((c1 - c0).max()) + 1, MAX_FOOTPRINT_PX)
-        span_r = min(int((r1 - r0).max()) + 1, MAX_FOOTPRINT_PX)
-        for dr in range(span_r):
-            for dq in range(span_c):
-                m = (r0 + dr <= r1) & (c0 + dq <= c1)
-                if m.any():
-                    np.minimum.at(out, (r0[m] + dr) * rc.width + (c0[m] + dq), zk[m])
-        out[~np.isfinite(out)] = 0.0
-        return out.reshape(rc.height, rc.width).astype(np.float32)
+        if depth.dtype not in (np.float32, np.float64):
+            depth = depth.astype(np.float64)
+        out = np.zeros((rc.height, rc.width), dtype=np.float32)
+        _register(np.ascontiguousarray(depth), self._rays, self._corner_rays_x, self._corner_rays_y,
+                  self.T_rgb_depth, self._projection, rc.distortion != "none", self._xy_box, SURFACE_TOLERANCE,
+                  MAX_FOOTPRINT_PX, out)
+        return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _register(depth, rays_xy, corner_rays_x, corner_rays_y, T_rgb_depth, camera, distorted, view_box,
+              surface_tolerance, max_footprint, out):  # pragma: no cover - numba
+    """The splat of ``DepthRegistration.__call__`` (its steps 1-4) into ``out`` (H, W) float32, zeros.
+
+    A corner whose measured pixels all lie on one surface has the same depth for each of them,
+    so the same projection: such corners are projected once, in loops without branches that
+    run as vector code (passes 1 and 2); at depth edges each pixel projects its own (pass 3).
+    ``corner_rays_x``/``_y`` (Hd + 1, Wd + 1): the corners' normalised rays;
+    ``camera`` = (fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6) of the colour camera;
+    ``view_box`` = (x0, x1, y0, y1) from ``_view_box``.
+    """
+    hd, wd = depth.shape
+    h, w = out.shape
+    # scalars, not array reads: numba cannot tell that these arrays do not alias the outputs,
+    # which would keep their reads inside the loops and the loops scalar
+    M = T_rgb_depth
+    T = (M[0, 0], M[0, 1], M[0, 2], M[0, 3], M[1, 0], M[1, 1], M[1, 2], M[1, 3], M[2, 0], M[2, 1], M[2, 2], M[2, 3])
+    projection = (camera[0], camera[1], camera[2], camera[3], camera[4], camera[5], camera[6], camera[7], camera[8],
+                  camera[9], camera[10], camera[11])
+    box = (view_box[0], view_box[1], view_box[2], view_box[3])
+    zp = np.zeros((hd + 2, wd + 2))  # the measurements [m] with a border of zeros: pixel (r, c) at (r + 1, c + 1)
+    for r in range(hd):
+        for c in range(wd):
+            zp[r + 1, c + 1] = _measured(depth[r, c])
+    # pass 1: the depth of every corner (cr, cc) whose pixels (cr - 1 .. cr, cc - 1 .. cc) lie on one surface
+    zc = np.empty((hd + 1, wd + 1))  # [m]; NaN: no measurement, or a depth edge
+    for cr in range(hd + 1):
+        for cc in range(wd + 1):
+            a, b, c, d = zp[cr, cc], zp[cr, cc + 1], zp[cr + 1, cc], zp[cr + 1, cc + 1]
+            total = a + b + c + d  # the absent ones add 0.0: the sum of the measured in this order
+            count = (a > 0.0) + (b > 0.0) + (c > 0.0) + (d > 0.0)
+            hi = max(max(a, b), max(c, d))
+            lo = min(min(a if a > 0.0 else np.inf, b if b > 0.0 else np.inf),
+                     min(c if c > 0.0 else np.inf, d if d > 0.0 else np.inf))
+            # each pixel's surface holds all the others iff the nearest's holds the farthest (rounding is monotonic)
+            zc[cr, cc] = total / count if hi - lo <= surface_tolerance * lo else np.nan  # count 0: lo = inf
+    # pass 2: their colour pixels
+    u = np.empty((hd + 1, wd + 1))
+    v = np.empty((hd + 1, wd + 1))
+    for cr in range(hd + 1):
+        for cc in range(wd + 1):
+            u[cr, cc], v[cr, cc] = _colour_pixel(corner_rays_x[cr, cc], corner_rays_y[cr, cc], zc[cr, cc], T,
+                                                 projection, distorted, box)
+    # pass 3: every measured pixel's footprint
+    for r in range(hd):
+        for c in range(wd):
+            z = zp[r + 1, c + 1]
+            if z == 0.0:
+                continue
+            x, y = rays_xy[r, c, 0] * z, rays_xy[r, c, 1] * z
+            z_rgb = T[8] * x + T[9] * y + T[10] * z + T[11]
+            if not z_rgb > 0.0:
+                continue
+            tol = surface_tolerance * z
+            u_lo, u_hi, v_lo, v_hi = np.inf, -np.inf, np.inf, -np.inf
+            for cr in range(r, r + 2):
+                for cc in range(c, c + 2):
+                    if zc[cr, cc] == zc[cr, cc]:
+                        uc, vc = u[cr, cc], v[cr, cc]
+                    else:  # a depth edge: the mean depth of the corner's pixels on this pixel's surface
+                        total, count = 0.0, 0
+                        for ar in range(cr, cr + 2):
+                            for ac in range(cc, cc + 2):
+                                cand = zp[ar, ac]
+                                if cand > 0.0 and abs(cand - z) <= tol:
+                                    total += cand
+                                    count += 1
+                        uc, vc = _colour_pixel(corner_rays_x[cr, cc], corner_rays_y[cr, cc], total / count, T,
+                                               projection, distorted, box)
+                    if uc == uc:  # in the colour camera's view
+                        u_lo, u_hi, v_lo, v_hi = min(u_lo, uc), max(u_hi, uc), min(v_lo, vc), max(v_hi, vc)
+            if u_lo == np.inf:  # no corner in view
+                continue
+            # the colour pixels whose centre lies in the corners' box, at most max_footprint wide and high
+            c0, r0 = max(int(np.ceil(u_lo)), 0), max(int(np.ceil(v_lo)), 0)
+            c1 = min(int(np.floor(u_hi)), w - 1, c0 + max_footprint - 1)
+            r1 = min(int(np.floor(v_hi)), h - 1, r0 + max_footprint - 1)
+            zf = np.float32(z_rgb)
+            for row in range(r0, r1 + 1):
+                for col in range(c0, c1 + 1):
+                    held = out[row, col]
+                    if held == 0.0 or zf < held:  # the z-buffer: the nearest wins
+                        out[row, col] = zf
+
+
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _colour_pixel(ray_x, ray_y, z, T, projection, distorted, box):  # pragma: no cover - numba
+    """A depth-camera ray at depth z [m] -> its colour pixel (u, v); NaN behind the colour camera or
+    outside its view box (where a lens polynomial may fold back). Without branches, for vector code.
+
+    The arithmetic of the vectorised version term for term (``T @ p``, then ``CameraModel.project``
+    with ``CameraModel.distort``'s formula), so the result is the same to the bit.
+    """
+    x, y = ray_x * z, ray_y * z
+    px = T[0] * x + T[1] * y + T[2] * z + T[3]
+    py = T[4] * x + T[5] * y + T[6] * z + T[7]
+    pz = T[8] * x + T[9] * y + T[10] * z + T[11]
+    xn, yn = px / pz, py / pz
+    r2 = xn * xn + yn * yn
+    k1, k2, p1, p2 = projection[4], projection[5], projection[6], projection[7]
+    k3, k4, k5, k6 = projection[8], projection[9], projection[10], projection[11]
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn) if distorted else xn
+    yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn if distorted else yn
+    inside = (pz > 0.0) & (box[0] <= xn) & (xn <= box[1]) & (box[2] <= yn) & (yn <= box[3])
+    return (projection[0] * xd + projection[2] if inside else np.nan,
+            projection[1] * yd + projection[3] if inside else np.nan)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _measured(d):  # pragma: no cover - numba
+    """A depth [m] as float64, 0.0 when not a measurement (0, negative, NaN, inf)."""
+    return np.float64(d) if (d > 0 and d < np.inf) else 0.0
 
 
 def rays(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
