@@ -498,3 +498,17 @@ def test_a_damaged_checkpoint_is_named_and_left_alone(data, tmp_path):
     save_checkpoint(run / "last.pt", {"something": 1})
     with pytest.raises(InputError, match="last.pt: is not an rgbde training checkpoint"):
         train("event", tiny_config(epochs=1), out=run, data=data, progress=False)
+
+
+def test_every_epoch_steps_the_optimiser(data, tmp_path):
+    """Training moves every convolution and linear weight: the same run at a learning rate of 1e-12 (same
+    initial weights, batches and dropout draws) ends elsewhere. A loop that forgot ``optimiser.step()``
+    would leave both runs on their identical initial weights."""
+    for name, lr in (("moved", 1e-3), ("still", 1e-12)):
+        train("event", tiny_config(epochs=1, lr=lr, precise_bn_samples=0), out=tmp_path / name, data=data,
+              progress=False)
+    moved, still = _state(tmp_path / "moved")["model"], _state(tmp_path / "still")["model"]
+    weights = [k for k, v in moved.items() if k.endswith(".weight") and v.dim() > 1]
+    assert len(weights) >= 5
+    for k in weights:
+        assert (moved[k] - still[k]).abs().max() > 1e-5, k

@@ -11,7 +11,9 @@ safetensors and JSON, checksummed); a pickled one is refused. All files are
 written atomically. Running the same command again after a kill continues
 from ``last.pt`` exactly as if never stopped: the batch order of epoch ``e``
 depends only on ``(seed, e)``, dropout draws come from the saved torch RNG
-state.
+state. ``train`` reads as the run's outline (set up, resume or start, then
+per epoch: train, validate, save); the run folder's files are read and
+written by ``rgbde.learn.run_files``.
 
 Multi-process: launch with ``torchrun --nproc_per_node=P -m rgbde.cli.main train ...``
 (the ``rgbde train`` arguments); each process takes every
@@ -30,9 +32,7 @@ in float32, so its figures compare across precisions.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
 import math
 import os
 import time
@@ -44,10 +44,9 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.errors import InputError
-from rgbde.io.atomic import atomic_write_path
-from rgbde.learn import registry
+from rgbde.learn import registry, run_files
 from rgbde.learn.augment import dihedral_batch, dihedral_choices, mirror_batch, mirror_flags
-from rgbde.learn.checkpoint import load_checkpoint, save_checkpoint
+from rgbde.learn.checkpoint import save_checkpoint
 from rgbde.learn.distributed import Dist, init_distributed
 from rgbde.learn.losses import per_sample_loss
 from rgbde.learn.precise_bn import recompute_bn_stats, subset_batches
@@ -65,6 +64,8 @@ from rgbde.learn.train_config import (  # noqa: F401
 )
 from rgbde.learn.train_data import ArrayDataset, OnTheFlySource, epoch_order, rank_batches  # noqa: F401
 from rgbde.learn.train_data import split_indices as _split  # the old name
+# The run folder's readers, by their old names.
+from rgbde.learn.run_files import load_last_checkpoint as _load_checkpoint, load_rng_state as _load_rng_state
 
 
 def set_dropout(model, p: float) -> int:
@@ -82,89 +83,6 @@ def set_dropout(model, p: float) -> int:
 
 
 # ---------------------------------------------------------------- data
-
-
-# ---------------------------------------------------------------- distributed
-
-
-# ---------------------------------------------------------------- files
-
-
-def _rng_path(out: Path, rank: int, epoch: int) -> Path:
-    return out / f"rng-rank{rank}-epoch{epoch}.pt"
-
-
-def _rng_state() -> dict:
-    import torch
-
-    return {"torch": torch.get_rng_state()}
-
-
-def _set_rng_state(state: dict) -> None:
-    import torch
-
-    torch.set_rng_state(state["torch"])
-
-
-LOG_FIELDS = ("epoch", "lr", "train_loss", "val_loss", "val_trans_err_mm", "val_rot_err_deg", "epoch_seconds",
-              "train_samples_per_s")
-
-
-def _write_log(path: Path, rows: list[dict]) -> None:
-    with atomic_write_path(path) as tmp:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=LOG_FIELDS)
-            w.writeheader()
-            for r in rows:
-                w.writerow({k: r[k] for k in LOG_FIELDS})
-
-
-# ---------------------------------------------------------------- the run
-
-
-@dataclass
-class RunResult:
-    epochs_done: int
-    best_val_loss: float
-    rows: list[dict]
-    out: Path
-
-
-def _evaluate(model, loader, spec, device, channels_last, dist_: Dist, loss: str = "mse"):
-    import torch
-
-    model.eval()
-    preds, labels = [], []
-    with torch.no_grad():
-        for batch in loader:
-            *inputs, label = batch
-            inputs = [_to(x, device, channels_last) for x in inputs]
-            preds.append(model(*inputs).float().cpu())
-            labels.append(label)
-    pred = torch.cat(preds) if preds else torch.zeros(0, 6)
-    label = torch.cat(labels) if labels else torch.zeros(0, 6)
-    total = torch.tensor([float(per_sample_loss(loss, pred, label).sum()), float(pred.shape[0])],
-                         dtype=torch.float64)
-    from rgbde.learn.metrics import delta_errors
-
-    t_mm, r_deg = delta_errors(pred.numpy(), label.numpy(), spec.trans_range_m, spec.rot_range_rad)
-    errs = torch.tensor([t_mm.sum(), r_deg.sum()], dtype=torch.float64)
-    if dist_.world > 1:
-        import torch.distributed as dist
-
-        dist.all_reduce(total)
-        dist.all_reduce(errs)
-    n = max(total[1].item(), 1.0)
-    return total[0].item() / n, errs[0].item() / n, errs[1].item() / n
-
-
-def _to(x, device, channels_last):
-    import torch
-
-    x = x.to(device, non_blocking=True)
-    if channels_last and x.dim() == 4:
-        x = x.contiguous(memory_format=torch.channels_last)
-    return x
 
 
 def _training_data(kind: str, cfg: TrainConfig, spec, dist_: Dist, *, data, val_data, on_the_fly, object_ref):
@@ -210,6 +128,360 @@ def _training_data(kind: str, cfg: TrainConfig, spec, dist_: Dist, *, data, val_
     return data, data_cfg, source, stats, train_set, val_set
 
 
+def _check_data_object(found: dict, object_ref: str, where) -> None:
+    """An ``InputError`` naming ``where`` unless the data's object identity ``found`` is ``object_ref``'s."""
+    from rgbde.assets import load_object
+
+    obj = load_object(object_ref)
+    if found != obj.identity():
+        raise InputError(where, f"dataset shows object {found['name']!r} ({found['mesh_sha256'][:12]}), not "
+                                f"--object {obj.name!r} ({obj.mesh_sha256[:12]})")
+
+
+def _check_data_config(found: dict, expected, where) -> None:
+    """An ``InputError`` naming ``where`` (and the differing fields) unless the stored data config ``found``
+    is ``expected``."""
+    exp = registry.config_as_stored(expected)
+    if found != exp:
+        diff = sorted(k for k in set(found) | set(exp) if found.get(k) != exp.get(k))
+        raise InputError(where, f"dataset was made with a different data config (fields {diff}); "
+                                f"regenerate it or pick the matching --config")
+
+
+# ---------------------------------------------------------------- the run
+
+
+@dataclass
+class RunResult:
+    """What ``train`` returns: epochs in the log (this call's and earlier ones'), the best validation
+    loss, the log rows (``run_files.LOG_FIELDS``) and the run folder."""
+
+    epochs_done: int
+    best_val_loss: float
+    rows: list[dict]
+    out: Path
+
+
+@dataclass
+class _Run:
+    """What every step of one training run works with, built once by ``_set_up``.
+
+    ``model`` is the bare network (what the files hold); ``net`` is what the training
+    pass calls: ``model`` itself, or its ``DistributedDataParallel`` wrapper once
+    ``train`` has made one (after a resume, so every rank starts from the same weights).
+    """
+
+    kind: str
+    cfg: TrainConfig
+    spec: registry.KindSpec
+    dist_: Dist
+    out: Path
+    device: object  # torch.device
+    data_cfg: object  # the kind's data config (rgbde.learn.registry)
+    source: object  # the training samples (rgbde.learn.shards or OnTheFlySource)
+    stats: dict | None  # the source's statistics, the weights' normalisation metadata
+    train_set: ArrayDataset
+    val_loader: object  # torch DataLoader over this rank's validation samples
+    mp_context: str | None  # DataLoader workers' start method
+    model: object
+    optimiser: object
+    scheduler: object
+    run_meta: dict  # run.json
+    net: object = None
+
+
+def _set_up(kind: str, cfg: TrainConfig, *, out, data, val_data, on_the_fly, dist_: Dist | None,
+            object_ref) -> _Run:
+    """Threads, device, samples, model, optimiser and schedule of a run, as a fresh run starts (no resume).
+
+    The torch seed is ``seed * 1000`` while the model is made (identical initial weights on
+    every rank), then ``seed * 1000 + 1 + rank`` (dropout draws differ per rank).
+    """
+    import torch
+    from torch.utils.data import DataLoader
+
+    spec = registry.kind_spec(kind)
+    dist_ = dist_ or init_distributed()
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0"))) if torch.cuda.is_available() \
+        else torch.device("cpu")
+    data, data_cfg, source, stats, train_set, val_set = _training_data(
+        kind, cfg, spec, dist_, data=data, val_data=val_data, on_the_fly=on_the_fly, object_ref=object_ref)
+    # Workers that render (on the fly) must not inherit this process's OpenGL context: spawn them.
+    mp_context = "spawn" if (on_the_fly and cfg.num_workers > 0) else None
+    val_loader = DataLoader(val_set, batch_size=max(1, cfg.batch_size // dist_.world), shuffle=False,
+                            num_workers=cfg.num_workers, multiprocessing_context=mp_context)
+    torch.manual_seed(cfg.seed * 1000 + 0)  # identical initial weights on every rank
+    model, stats = _initial_model(kind, cfg, spec, data_cfg, train_set, stats, device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=cfg.lr_step_epochs, gamma=cfg.lr_gamma)
+    torch.manual_seed(cfg.seed * 1000 + 1 + dist_.rank)  # dropout draws differ per rank
+    run_meta = _run_meta(kind, cfg, data_cfg, data=data, val_data=val_data, on_the_fly=on_the_fly,
+                         world=dist_.world, train_set=train_set, source=source)
+    return _Run(kind, cfg, spec, dist_, Path(out), device, data_cfg, source, stats, train_set, val_loader,
+                mp_context, model, optimiser, scheduler, run_meta)
+
+
+def _run_meta(kind: str, cfg: TrainConfig, data_cfg, *, data, val_data, on_the_fly, world: int, train_set,
+              source) -> dict:
+    """The run's description (``run.json``, and ``"run"`` in every checkpoint): what a resume must match."""
+    return {"kind": kind, "train_config": dataclasses.asdict(cfg),
+            "data_config": registry.config_to_dict(data_cfg),
+            "data": None if data is None else [str(Path(d).resolve()) for d in data],
+            "val_data": None if val_data is None else str(Path(val_data).resolve()),
+            "on_the_fly": on_the_fly, "world_size": world, "train_samples": int(len(train_set)),
+            "datasets": None if data is None else list(source.parts), "object": source.object}
+
+
+def _initial_model(kind: str, cfg: TrainConfig, spec, data_cfg, train_set, stats, device):
+    """The network a run starts from, on ``device``: ``(model, stats)``.
+
+    A new network (``registry.make_network``) has its input normalisation fitted to
+    ``cfg.normalisation_samples`` training samples (an own permutation stream); on the
+    fly, ``stats`` (None) becomes the largest voxel of that subset. Fine-tuning
+    (``cfg.init_weights``) keeps the weights' own normalisation buffers: refitting them
+    would change what every trained filter sees. Then ``cfg.dropout`` and
+    ``cfg.channels_last`` apply.
+    """
+    import torch
+
+    from rgbde.learn import weights as weights_mod
+
+    if cfg.init_weights:
+        model, _ = weights_mod.load_weights(cfg.init_weights, kind=kind, input_size=data_cfg.input_size,
+                                            test_time=False)
+        model.train()
+    else:
+        model = registry.make_network(kind, data_cfg.input_size)
+    if hasattr(model, "fit_normalisation") and not cfg.init_weights:
+        n_fit = min(cfg.normalisation_samples, len(train_set))
+        fit_idx = epoch_order(len(train_set), cfg.seed, 2**31 - 1)[:n_fit]  # its own stream
+        items = [train_set[int(i)] for i in fit_idx]
+        batch = {k: np.stack([it[j].numpy() for it in items]) for j, k in enumerate(spec.input_keys)}
+        if stats is None and kind == "event":  # on the fly: the largest voxel of the subset
+            stats = {"spikes": {"max_abs": float(np.abs(batch["spikes"]).max())}}
+        model.fit_normalisation(batch, stats)
+    if cfg.dropout is not None:
+        set_dropout(model, cfg.dropout)
+    model.to(device)
+    if cfg.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    return model, stats
+
+
+def _resume_or_start(run: _Run) -> tuple[int, float, list[dict]]:
+    """``(start epoch, best validation loss, log rows)`` of the run: a fresh run writes ``run.json`` (main
+    process) and starts at ``(0, inf, [])``; a run found in ``run.out`` is checked to be this one
+    (``run_files.check_resumable``) and continued: model, optimiser, schedule and RNG state as it left them."""
+    from rgbde.learn.shards import default_object_identity
+
+    last = run.out / "last.pt"
+    if not last.exists():
+        if run.dist_.main:
+            run_files.write_run_meta(run.out, run.run_meta)
+        return 0, math.inf, []
+    state = _load_checkpoint(last)
+    run_files.check_resumable(run.out, state["run"], run.run_meta, default_object_identity)
+    run.model.load_state_dict(state["model"])
+    run.optimiser.load_state_dict(state["optimiser"])
+    run.scheduler.load_state_dict(state["scheduler"])
+    rng_path = run_files.rng_path(run.out, run.dist_.rank, state["epoch"])
+    if run.dist_.world > 1 and not rng_path.is_file():
+        raise InputError(rng_path, "missing: this rank's RNG state at the checkpoint's epoch")
+    run_files.set_rng_state(_load_rng_state(rng_path) if run.dist_.world > 1 else state["rng"])
+    return state["epoch"], state["best_val_loss"], state["rows"]
+
+
+def _data_parallel(model, dist_: Dist):
+    """``model`` wrapped in ``DistributedDataParallel`` in a multi-process run, else ``model`` itself."""
+    if dist_.world <= 1:
+        return model
+    from torch.nn.parallel import DistributedDataParallel
+
+    return DistributedDataParallel(model)
+
+
+def _warn_if_bf16_is_emulated(run: _Run) -> None:
+    """A ``RuntimeWarning`` (main process, at ``train``'s caller) for bf16 on a CPU without native bfloat16."""
+    if run.cfg.precision == "bf16" and run.device.type == "cpu" and run.dist_.main \
+            and cpu_has_native_bf16() is False:
+        warnings.warn("precision bf16 on a CPU without native bfloat16 (no avx512_bf16 or amx_bf16 flag): "
+                      "autocast emulates it and trains about six times slower than fp32 (measured on an AMD "
+                      "EPYC); pass --precision fp32", RuntimeWarning, stacklevel=3)
+
+
+def _augment(inputs: list, label, cfg: TrainConfig, epoch: int, step: int, rank: int):
+    """``(inputs, label)`` of one training batch through the run's augmentation (``cfg.mirror_prob``,
+    ``cfg.dihedral``), drawn from ``(seed, epoch, step, rank)`` alone."""
+    if cfg.mirror_prob > 0:
+        flags = mirror_flags(label.shape[0], cfg.mirror_prob, cfg.seed, epoch, step, rank)
+        inputs, label = mirror_batch(inputs, label, flags)
+    if cfg.dihedral:
+        inputs, label = dihedral_batch(inputs, label, dihedral_choices(label.shape[0], cfg.seed, epoch, step, rank))
+    return inputs, label
+
+
+def _train_step(run: _Run, inputs: list, label) -> float:
+    """One optimiser step on one (augmented) batch; returns the batch's mean training loss.
+
+    The forward pass runs under bfloat16 autocast when ``cfg.precision`` is ``"bf16"``;
+    the loss is computed in float32.
+    """
+    import torch
+
+    cfg = run.cfg
+    inputs = [_to(x, run.device, cfg.channels_last) for x in inputs]
+    label = label.to(run.device)
+    run.optimiser.zero_grad(set_to_none=True)
+    with torch.autocast(run.device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+        prediction = run.net(*inputs)
+    loss = per_sample_loss(cfg.loss, prediction.float(), label).mean()
+    loss.backward()
+    run.optimiser.step()
+    return float(loss.detach())
+
+
+def _progress_bar(run: _Run, epoch: int, n_batches: int, progress: bool):
+    """A tqdm bar over the epoch's batches on the main process when ``progress``, else None."""
+    if not (progress and run.dist_.main):
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=n_batches, desc=f"{run.kind} epoch {epoch + 1}/{run.cfg.epochs}", unit="batch",
+                mininterval=5.0)
+
+
+def _train_epoch(run: _Run, epoch: int, *, progress: bool):
+    """The training pass of epoch ``epoch``: ``(tensor [loss sum, sample count] over all ranks, seconds)``.
+
+    The batches are ``rank_batches(seed, epoch)``: the epoch's order depends on nothing else.
+    The seconds time this pass alone (what samples/s reports).
+    """
+    import torch
+    from torch.utils.data import DataLoader
+
+    cfg, dist_ = run.cfg, run.dist_
+    t0 = time.perf_counter()
+    run.net.train()
+    batches = rank_batches(len(run.train_set), cfg.seed, epoch, cfg.batch_size, dist_.rank, dist_.world)
+    loader = DataLoader(run.train_set, batch_sampler=[b.tolist() for b in batches], num_workers=cfg.num_workers,
+                        multiprocessing_context=run.mp_context)
+    total, count = 0.0, 0
+    bar = _progress_bar(run, epoch, len(batches), progress)
+    for step, batch in enumerate(loader):
+        *inputs, label = batch
+        inputs, label = _augment(inputs, label, cfg, epoch, step, dist_.rank)
+        total += _train_step(run, inputs, label) * label.shape[0]
+        count += label.shape[0]
+        if bar is not None:
+            bar.update(1)
+            if step % cfg.log_every_steps == 0:
+                bar.set_postfix(loss=f"{total / max(count, 1):.4f}")
+    if bar is not None:
+        bar.close()
+    train_loss = torch.tensor([total, count], dtype=torch.float64)
+    if dist_.world > 1:
+        import torch.distributed as dist
+
+        dist.all_reduce(train_loss)
+    return train_loss, time.perf_counter() - t0
+
+
+def _to(x, device, channels_last):
+    """Tensor ``x`` on ``device``; a 4-d one in channels-last memory order when ``channels_last``."""
+    import torch
+
+    x = x.to(device, non_blocking=True)
+    if channels_last and x.dim() == 4:
+        x = x.contiguous(memory_format=torch.channels_last)
+    return x
+
+
+
+def _evaluate(model, loader, spec, device, channels_last, dist_: Dist, loss: str = "mse"):
+    """The validation pass of ``model`` (eval mode, float32, no gradients) over ``loader``: ``(mean loss,
+    mean translation error [mm], mean rotation error [deg])`` over the samples of every rank."""
+    import torch
+
+    model.eval()
+    preds, labels = [], []
+    with torch.no_grad():
+        for batch in loader:
+            *inputs, label = batch
+            inputs = [_to(x, device, channels_last) for x in inputs]
+            preds.append(model(*inputs).float().cpu())
+            labels.append(label)
+    pred = torch.cat(preds) if preds else torch.zeros(0, 6)
+    label = torch.cat(labels) if labels else torch.zeros(0, 6)
+    total = torch.tensor([float(per_sample_loss(loss, pred, label).sum()), float(pred.shape[0])],
+                         dtype=torch.float64)
+    from rgbde.learn.metrics import delta_errors
+
+    t_mm, r_deg = delta_errors(pred.numpy(), label.numpy(), spec.trans_range_m, spec.rot_range_rad)
+    errs = torch.tensor([t_mm.sum(), r_deg.sum()], dtype=torch.float64)
+    if dist_.world > 1:
+        import torch.distributed as dist
+
+        dist.all_reduce(total)
+        dist.all_reduce(errs)
+    n = max(total[1].item(), 1.0)
+    return total[0].item() / n, errs[0].item() / n, errs[1].item() / n
+
+
+def _run_epoch(run: _Run, epoch: int, *, progress: bool) -> dict:
+    """Epoch ``epoch`` (0-based): the training pass, precise batch norm (``cfg.precise_bn_samples``), the
+    schedule's step and the validation pass; returns the epoch's log row (``run_files.LOG_FIELDS``)."""
+    cfg = run.cfg
+    train_loss, seconds = _train_epoch(run, epoch, progress=progress)
+    if cfg.precise_bn_samples > 0:
+        recompute_bn_stats(run.model, subset_batches(run.train_set, cfg.precise_bn_samples, cfg.batch_size, cfg.seed,
+                                                     epoch), device=run.device, channels_last=cfg.channels_last)
+    lr = run.optimiser.param_groups[0]["lr"]
+    run.scheduler.step()
+    val_loss, t_mm, r_deg = _evaluate(run.model, run.val_loader, run.spec, run.device, cfg.channels_last,
+                                      run.dist_, cfg.loss)
+    return {"epoch": epoch + 1, "lr": lr, "train_loss": train_loss[0].item() / max(train_loss[1].item(), 1),
+            "val_loss": val_loss, "val_trans_err_mm": t_mm, "val_rot_err_deg": r_deg,
+            "epoch_seconds": round(seconds, 2),
+            "train_samples_per_s": round(train_loss[1].item() / max(seconds, 1e-9), 2)}
+
+
+def _save_epoch(run: _Run, rows: list[dict], best: float, improved: bool,
+                after_epoch: Callable[[list[dict]], None] | None) -> None:
+    """The files at the end of the epoch of ``rows[-1]``: each rank's RNG state (multi-process), then on the
+    main process ``best.pt`` and ``best.safetensors`` (when ``improved``), ``last.pt``, ``log.csv``,
+    ``after_epoch(rows)`` and a line on stdout; then every rank waits for the others."""
+    from rgbde.learn import weights as weights_mod
+
+    row, dist_, out = rows[-1], run.dist_, run.out
+    done = row["epoch"]
+    if dist_.world > 1:  # per epoch, so a kill before last.pt is written leaves a matching pair
+        run_files.save_rank_rng(out, dist_.rank, done)
+    if dist_.main:
+        model = run.model
+        meta = weights_mod.training_metadata(run.kind, run.data_cfg, model, source_stats=run.stats,
+                                             epoch=done, val=row, object_identity=run.source.object)
+        if improved:
+            save_checkpoint(out / "best.pt", {"model": model.state_dict(), "epoch": done, "val": row,
+                                              "run": run.run_meta})
+            weights_mod.save_weights(out / "best.safetensors", model, meta)
+        save_checkpoint(out / "last.pt", {"model": model.state_dict(), "optimiser": run.optimiser.state_dict(),
+                                          "scheduler": run.scheduler.state_dict(), "epoch": done,
+                                          "best_val_loss": best, "rows": rows, "rng": run_files.rng_state(),
+                                          "run": run.run_meta})
+        run_files.write_log(out / "log.csv", rows)
+        if after_epoch is not None:
+            after_epoch(rows)
+        print(f"epoch {done}: train {row['train_loss']:.5f}  val {row['val_loss']:.5f}  "
+              f"({row['val_trans_err_mm']:.1f} mm, {row['val_rot_err_deg']:.2f} deg)  "
+              f"{row['train_samples_per_s']:.1f} samples/s", flush=True)
+    if dist_.world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+
+
 def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val_data=None,
           on_the_fly: int | None = None, progress: bool = True, stop_after_epochs: int | None = None,
           dist_: Dist | None = None, object_ref: str | None = None,
@@ -233,239 +505,19 @@ def train(kind: str, cfg: TrainConfig, *, out: str | os.PathLike, data=None, val
             draws ``loss.png`` with ``rgbde.viz.plots.loss_curve_plot`` there:
             this module returns data and draws nothing).
     """
-    import torch
-    from torch.utils.data import DataLoader
-
-    from rgbde.learn import weights as weights_mod
-    from rgbde.learn.shards import default_object_identity
-
-    spec = registry.kind_spec(kind)
-    dist_ = dist_ or init_distributed()
-    out = Path(out)
-    if cfg.threads:
-        torch.set_num_threads(int(cfg.threads))
-    device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0"))) if torch.cuda.is_available() \
-        else torch.device("cpu")
-
-    # ---- data
-    data, data_cfg, source, stats, train_set, val_set = _training_data(
-        kind, cfg, spec, dist_, data=data, val_data=val_data, on_the_fly=on_the_fly, object_ref=object_ref)
-    # Workers that render (on the fly) must not inherit this process's OpenGL context: spawn them.
-    mp_context = "spawn" if (on_the_fly and cfg.num_workers > 0) else None
-    val_loader = DataLoader(val_set, batch_size=max(1, cfg.batch_size // dist_.world), shuffle=False,
-                            num_workers=cfg.num_workers, multiprocessing_context=mp_context)
-
-    # ---- model, optimiser, schedule
-    torch.manual_seed(cfg.seed * 1000 + 0)  # identical initial weights on every rank
-    if cfg.init_weights:
-        # Fine-tuning keeps the weights' own normalisation buffers: refitting
-        # them would change what every trained filter sees.
-        model, _ = weights_mod.load_weights(cfg.init_weights, kind=kind, input_size=data_cfg.input_size,
-                                            test_time=False)
-        model.train()
-    else:
-        model = registry.make_network(kind, data_cfg.input_size)
-    if hasattr(model, "fit_normalisation") and not cfg.init_weights:
-        n_fit = min(cfg.normalisation_samples, len(train_set))
-        fit_idx = epoch_order(len(train_set), cfg.seed, 2**31 - 1)[:n_fit]  # its own stream
-        items = [train_set[int(i)] for i in fit_idx]
-        batch = {k: np.stack([it[j].numpy() for it in items]) for j, k in enumerate(spec.input_keys)}
-        if stats is None and kind == "event":  # on the fly: the largest voxel of the subset
-            stats = {"spikes": {"max_abs": float(np.abs(batch["spikes"]).max())}}
-        model.fit_normalisation(batch, stats)
-    if cfg.dropout is not None:
-        set_dropout(model, cfg.dropout)
-    model.to(device)
-    if cfg.channels_last:
-        model = model.to(memory_format=torch.channels_last)
-    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=cfg.lr_step_epochs, gamma=cfg.lr_gamma)
-    torch.manual_seed(cfg.seed * 1000 + 1 + dist_.rank)  # dropout draws differ per rank
-
-    # ---- resume
-    run_meta = {"kind": kind, "train_config": dataclasses.asdict(cfg),
-                "data_config": registry.config_to_dict(data_cfg),
-                "data": None if data is None else [str(Path(d).resolve()) for d in data],
-                "val_data": None if val_data is None else str(Path(val_data).resolve()),
-                "on_the_fly": on_the_fly, "world_size": dist_.world, "train_samples": int(len(train_set)),
-                "datasets": None if data is None else list(source.parts), "object": source.object}
-    rows: list[dict] = []
-    start_epoch, best = 0, math.inf
-    last = out / "last.pt"
-    if last.exists():
-        state = _load_checkpoint(last)
-        for key in ("kind", "train_config", "data_config", "world_size"):
-            old, new = state["run"][key], run_meta[key]
-            if key == "train_config":
-                old = {**LEGACY_KEYS, **old}
-                old, new = ({k: v for k, v in c.items() if k not in RUNTIME_KEYS} for c in (old, new))
-            if old != new:
-                raise InputError(out, f"holds a run with a different {key} ({old!r}); use a new --out folder")
-        # Checkpoints written before objects were recorded carry no "object" (they are the duck's).
-        trained_on = state["run"].get("object") or default_object_identity()
-        if trained_on != run_meta["object"]:
-            raise InputError(out, f"holds a run trained for object {trained_on['name']!r}, this data shows "
-                                  f"{run_meta['object']['name']!r}; use a new --out folder")
-        # The samples themselves (seed, size, count per folder, in order): another
-        # --data list would renumber them and the run would not continue exactly.
-        # Checkpoints written before this record existed carry no "datasets".
-        old_sets = state["run"].get("datasets")
-        if (old_sets is not None and old_sets != run_meta["datasets"]) \
-                or state["run"].get("on_the_fly") != on_the_fly:
-            raise InputError(out, f"holds a run trained on other data (datasets {old_sets!r}, on the fly "
-                                  f"{state['run'].get('on_the_fly')!r}; now {run_meta['datasets']!r}, "
-                                  f"{on_the_fly!r}); give the same data or a new --out folder")
-        model.load_state_dict(state["model"])
-        optimiser.load_state_dict(state["optimiser"])
-        scheduler.load_state_dict(state["scheduler"])
-        start_epoch, best, rows = state["epoch"], state["best_val_loss"], state["rows"]
-        rng_path = _rng_path(out, dist_.rank, start_epoch)
-        if dist_.world > 1 and not rng_path.is_file():
-            raise InputError(rng_path, "missing: this rank's RNG state at the checkpoint's epoch")
-        _set_rng_state(_load_rng_state(rng_path) if dist_.world > 1 else state["rng"])
-    elif dist_.main:
-        out.mkdir(parents=True, exist_ok=True)
-        with atomic_write_path(out / "run.json") as tmp:
-            tmp.write_text(json.dumps(run_meta, indent=2, sort_keys=True), encoding="utf-8")
-
-    net = model
-    if dist_.world > 1:
-        from torch.nn.parallel import DistributedDataParallel
-
-        net = DistributedDataParallel(model)
-
-    bf16 = cfg.precision == "bf16"
-    if bf16 and device.type == "cpu" and dist_.main and cpu_has_native_bf16() is False:
-        warnings.warn("precision bf16 on a CPU without native bfloat16 (no avx512_bf16 or amx_bf16 flag): "
-                      "autocast emulates it and trains about six times slower than fp32 (measured on an AMD "
-                      "EPYC); pass --precision fp32", RuntimeWarning, stacklevel=2)
-    epochs_run = 0
-    for epoch in range(start_epoch, cfg.epochs):
+    run = _set_up(kind, cfg, out=out, data=data, val_data=val_data, on_the_fly=on_the_fly, dist_=dist_,
+                  object_ref=object_ref)
+    start_epoch, best, rows = _resume_or_start(run)
+    run.net = _data_parallel(run.model, run.dist_)
+    _warn_if_bf16_is_emulated(run)
+    for epochs_run, epoch in enumerate(range(start_epoch, cfg.epochs)):
         if stop_after_epochs is not None and epochs_run >= stop_after_epochs:
             break
-        t0 = time.perf_counter()
-        net.train()
-        batches = rank_batches(len(train_set), cfg.seed, epoch, cfg.batch_size, dist_.rank, dist_.world)
-        loader = DataLoader(train_set, batch_sampler=[b.tolist() for b in batches], num_workers=cfg.num_workers,
-                            multiprocessing_context=mp_context)
-        total, count = 0.0, 0
-        bar = None
-        if progress and dist_.main:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(batches), desc=f"{kind} epoch {epoch + 1}/{cfg.epochs}", unit="batch",
-                       mininterval=5.0)
-        for step, batch in enumerate(loader):
-            *inputs, label = batch
-            if cfg.mirror_prob > 0:
-                flags = mirror_flags(label.shape[0], cfg.mirror_prob, cfg.seed, epoch, step, dist_.rank)
-                inputs, label = mirror_batch(inputs, label, flags)
-            if cfg.dihedral:
-                inputs, label = dihedral_batch(inputs, label,
-                                               dihedral_choices(label.shape[0], cfg.seed, epoch, step, dist_.rank))
-            inputs = [_to(x, device, cfg.channels_last) for x in inputs]
-            label = label.to(device)
-            optimiser.zero_grad(set_to_none=True)
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-                prediction = net(*inputs)
-            loss = per_sample_loss(cfg.loss, prediction.float(), label).mean()
-            loss.backward()
-            optimiser.step()
-            total += float(loss.detach()) * label.shape[0]
-            count += label.shape[0]
-            if bar is not None:
-                bar.update(1)
-                if step % cfg.log_every_steps == 0:
-                    bar.set_postfix(loss=f"{total / max(count, 1):.4f}")
-        if bar is not None:
-            bar.close()
-        train_loss = torch.tensor([total, count], dtype=torch.float64)
-        if dist_.world > 1:
-            import torch.distributed as dist
-
-            dist.all_reduce(train_loss)
-        seconds = time.perf_counter() - t0  # the training pass alone: what samples/s reports
-        if cfg.precise_bn_samples > 0:
-            recompute_bn_stats(model, subset_batches(train_set, cfg.precise_bn_samples, cfg.batch_size, cfg.seed,
-                                                     epoch), device=device, channels_last=cfg.channels_last)
-        lr = optimiser.param_groups[0]["lr"]
-        scheduler.step()
-        val_loss, t_mm, r_deg = _evaluate(model, val_loader, spec, device, cfg.channels_last, dist_, cfg.loss)
-        row = {"epoch": epoch + 1, "lr": lr, "train_loss": train_loss[0].item() / max(train_loss[1].item(), 1),
-               "val_loss": val_loss, "val_trans_err_mm": t_mm, "val_rot_err_deg": r_deg,
-               "epoch_seconds": round(seconds, 2),
-               "train_samples_per_s": round(train_loss[1].item() / max(seconds, 1e-9), 2)}
-        rows.append(row)
-        improved = val_loss < best
-        best = min(best, val_loss)
-        epochs_run += 1
-        if dist_.world > 1:  # per epoch, so a kill before last.pt is written leaves a matching pair
-            save_checkpoint(_rng_path(out, dist_.rank, epoch + 1), _rng_state())
-            _rng_path(out, dist_.rank, epoch - 1).unlink(missing_ok=True)
-        if dist_.main:
-            meta = weights_mod.training_metadata(kind, data_cfg, model, source_stats=stats,
-                                                 epoch=epoch + 1, val=row, object_identity=source.object)
-            if improved:
-                save_checkpoint(out / "best.pt",
-                                {"model": model.state_dict(), "epoch": epoch + 1, "val": row, "run": run_meta})
-                weights_mod.save_weights(out / "best.safetensors", model, meta)
-            save_checkpoint(last, {"model": model.state_dict(), "optimiser": optimiser.state_dict(),
-                                   "scheduler": scheduler.state_dict(), "epoch": epoch + 1, "best_val_loss": best,
-                                   "rows": rows, "rng": _rng_state(), "run": run_meta})
-            _write_log(out / "log.csv", rows)
-            if after_epoch is not None:
-                after_epoch(rows)
-            print(f"epoch {epoch + 1}: train {row['train_loss']:.5f}  val {val_loss:.5f}  "
-                  f"({t_mm:.1f} mm, {r_deg:.2f} deg)  {row['train_samples_per_s']:.1f} samples/s", flush=True)
-        if dist_.world > 1:
-            import torch.distributed as dist
-
-            dist.barrier()
-    return RunResult(epochs_done=len(rows), best_val_loss=best, rows=rows, out=out)
-
-
-def _load_checkpoint(path: Path) -> dict:
-    """A run's ``last.pt`` (``rgbde.learn.checkpoint``: no pickle); a damaged, pickled or foreign one is an
-    ``InputError`` that says how to go on (the run is not touched)."""
-    import torch
-
-    state = load_checkpoint(path)
-    if not isinstance(state, dict) or not {"run", "model"} <= set(state):
-        raise InputError(path, "is not an rgbde training checkpoint (no run or model state)")
-    kinds = {"run": dict, "model": dict, "optimiser": dict, "scheduler": dict, "epoch": int,
-             "best_val_loss": float, "rows": list, "rng": dict}
-    bad = sorted(k for k, kind in kinds.items() if not isinstance(state.get(k), kind))
-    if bad or not isinstance(state["rng"].get("torch"), torch.Tensor):
-        raise InputError(path, f"is not a complete rgbde training checkpoint (entries {bad or ['rng']} missing or "
-                               "of the wrong type); move it away to start the run over")
-    return state
-
-
-def _load_rng_state(path: Path) -> dict:
-    """A rank's ``rng-rankR-epochE.pt`` (``rgbde.learn.checkpoint``)."""
-    import torch
-
-    state = load_checkpoint(path, what="RNG state file")
-    if not isinstance(state, dict) or not isinstance(state.get("torch"), torch.Tensor):
-        raise InputError(path, "is not an rgbde RNG state file (no torch generator state)")
-    return state
-
-
-def _check_data_object(found: dict, object_ref: str, where) -> None:
-    from rgbde.assets import load_object
-
-    obj = load_object(object_ref)
-    if found != obj.identity():
-        raise InputError(where, f"dataset shows object {found['name']!r} ({found['mesh_sha256'][:12]}), not "
-                                f"--object {obj.name!r} ({obj.mesh_sha256[:12]})")
-
-
-def _check_data_config(found: dict, expected, where) -> None:
-    exp = registry.config_as_stored(expected)
-    if found != exp:
-        diff = sorted(k for k in set(found) | set(exp) if found.get(k) != exp.get(k))
-        raise InputError(where, f"dataset was made with a different data config (fields {diff}); "
-                                f"regenerate it or pick the matching --config")
+        rows.append(_run_epoch(run, epoch, progress=progress))
+        improved = rows[-1]["val_loss"] < best
+        best = min(best, rows[-1]["val_loss"])
+        _save_epoch(run, rows, best, improved, after_epoch)
+    return RunResult(epochs_done=len(rows), best_val_loss=best, rows=rows, out=run.out)
 
 
 if __name__ == "__main__":
