@@ -96,6 +96,11 @@ def s_from_ms(t_ms):
     return np.asarray(t_ms, dtype=np.float64) / 1e3
 
 
+def ratio_from_ppm(x):
+    """Parts per million -> a dimensionless ratio (float64): a clock drift of 40 ppm -> 4e-5."""
+    return np.asarray(x, dtype=np.float64) / 1e6
+
+
 def rad_from_deg(x):
     """Degrees -> radians."""
     return np.deg2rad(np.asarray(x, dtype=np.float64))

@@ -24,8 +24,9 @@ the drift is measured over the whole run at a bounded cost per refit.
 ``RigClock`` relates the two devices: a frame's time on the **event clock**
 (the time base of tracking and of ``rgbde convert``, ``docs/recordings.md``)
 is ``device_t_us + offset_us`` when the rig file gives a calibrated
-``sync.offset_us``, else the Kinect time carried through the host clock to
-the event clock by the two fits.
+``sync.offset_us`` (plus its drift term when it also gives ``sync.drift_ppm``,
+``rgbde calibrate sync --imu``: ``SyncSpec.event_time_us``), else the Kinect
+time carried through the host clock to the event clock by the two fits.
 """
 
 from __future__ import annotations
@@ -189,13 +190,19 @@ class OnlineClockFit:
 class RigClock:
     """Kinect device time -> event-clock time, by the rig's calibrated offset or through the host clock."""
 
-    def __init__(self, kinect: OnlineClockFit, events: OnlineClockFit, *, offset_us: int | None = None):
+    def __init__(self, kinect: OnlineClockFit, events: OnlineClockFit, *, offset_us: int | None = None,
+                 sync=None):
+        """``sync``: the rig file's ``SyncSpec``; when it gives ``offset_us`` it maps the frames (with its drift)."""
         self.kinect = kinect
         self.events = events
-        self.offset_us = None if offset_us is None else int(offset_us)
+        self.sync = sync if sync is not None and sync.offset_us is not None else None
+        self.offset_us = int(self.sync.offset_us) if self.sync is not None else (
+            None if offset_us is None else int(offset_us))
 
     @property
     def rule(self) -> str:
+        if self.sync is not None and self.sync.drift_ppm is not None:
+            return "rig sync.offset_us and sync.drift_ppm"
         return "rig sync.offset_us" if self.offset_us is not None else "host clock fits"
 
     def ready(self) -> bool:
@@ -203,6 +210,8 @@ class RigClock:
 
     def event_us(self, kinect_device_us: int) -> int:
         """The event-clock time [us] of a Kinect device time."""
+        if self.sync is not None:
+            return int(self.sync.event_time_us(int(kinect_device_us)))
         if self.offset_us is not None:
             return int(kinect_device_us) + self.offset_us
         mk, me = self.kinect.mapping, self.events.mapping

@@ -134,7 +134,7 @@ def record(kinect, events, rig_path: Path, rig_data: dict, out: Path, *, seconds
            log=print) -> dict:
     """Record ``kinect`` (a Kinect source) and ``events`` (a ``DvEventSource``) into the folder ``out``."""
     rig = check_rig_against(rig_path, rig_data, kinect, events)
-    clock = RigClock(OnlineClockFit("kinect"), OnlineClockFit("events"), offset_us=rig.sync.offset_us)
+    clock = RigClock(OnlineClockFit("kinect"), OnlineClockFit("events"), sync=rig.sync)
     recorder = LiveRecorder(out, kinect, events, clock, rig_data, rig.sync)
     q: queue.Queue = queue.Queue()
     threads = [SourceThread("kinect", kinect, q).start(), SourceThread("events", events, q).start()]

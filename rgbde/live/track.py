@@ -202,8 +202,9 @@ def track_live(tracker, kinect, events, *, clock: RigClock, T_init: np.ndarray |
 
 def live_clock(rig, kinect) -> RigClock:
     """The clock pairing of a live run: a sequence source is already on the event clock (offset 0)."""
-    offset = 0 if kinect.kind == "sequence" else (None if rig is None else rig.sync.offset_us)
-    return RigClock(OnlineClockFit("kinect"), OnlineClockFit("events"), offset_us=offset)
+    if kinect.kind == "sequence":
+        return RigClock(OnlineClockFit("kinect"), OnlineClockFit("events"), offset_us=0)
+    return RigClock(OnlineClockFit("kinect"), OnlineClockFit("events"), sync=None if rig is None else rig.sync)
 
 
 __all__ = ["LiveReport", "PoseSocket", "live_clock", "pose_message", "track_live"]

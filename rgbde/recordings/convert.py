@@ -7,7 +7,10 @@
    factory calibration, ``rig_file``), the event file (its sensor must be the
    rig's event camera), the optional poses (one per capture);
 2. pairs the clocks (``pair_clocks``): frame i gets the event-clock time
-   ``device_t_us[i] + offset_us``;
+   ``device_t_us[i] + offset_us``, plus ``drift_ppm * 1e-6 * (device_t_us[i] -
+   ref_device_us)`` when the rig file's sync gives the drift (``rgbde calibrate
+   sync --imu``): the frames are put on the event clock (the sequence's time
+   base), the events keep their own timestamps;
 3. streams the captures: colour (RGB uint8) as is, depth corrected (if the rig
    has a depth correction) and registered into the colour camera with a
    z-buffer (``DepthRegistration``), then the events and the APS frames;
@@ -51,7 +54,11 @@ def pair_clocks(first_device_t_us: int, spec: SyncSpec, *, recording_fps: float 
 
     t0 = int(first_device_t_us)
     if spec.offset_us is not None:
-        return {"rule": "offset", "offset_us": int(spec.offset_us)}
+        out = {"rule": "offset", "offset_us": int(spec.offset_us)}
+        if spec.drift_ppm is not None:
+            out.update(rule="offset and drift", drift_ppm=float(spec.drift_ppm),
+                       ref_device_us=int(spec.ref_device_us or 0))
+        return out
     fps = spec.fps or recording_fps
     if not fps:
         raise InputError(where, "no frame rate: give sync.fps in the rig file (the recording does not say)")
@@ -75,6 +82,13 @@ def pair_clocks(first_device_t_us: int, spec: SyncSpec, *, recording_fps: float 
     out["anchor_us"] = anchor
     out["offset_us"] = anchor - t0
     return out
+
+
+def frame_event_times(device_t_us, sync: dict) -> np.ndarray:
+    """Kinect device times (N,) [us] -> their event-clock times (int64), by ``pair_clocks``' result ``sync``."""
+    spec = SyncSpec(offset_us=int(sync["offset_us"]), drift_ppm=sync.get("drift_ppm"),
+                    ref_device_us=sync.get("ref_device_us"))
+    return spec.event_time_us(device_t_us)
 
 
 # --------------------------------------------------------------------------- poses
@@ -165,8 +179,10 @@ def convert_recording(kinect: str | os.PathLike, events: str | os.PathLike, rig:
         pulses = trig["t"] if trig.size else None
     sync = pair_clocks(int(device_t[0]), rig_file.sync, recording_fps=rec.fps,
                        events_t0_us=t_range[0] if n_events else None, pulses_us=pulses, where=rig_file.source)
-    frame_t = device_t + sync["offset_us"]
-    say(f"{len(caps)} frames, {n_events} events; event time = Kinect device time + {sync['offset_us']} us")
+    frame_t = frame_event_times(device_t, sync)
+    drift = (f" + {sync['drift_ppm']:g} ppm * (device time - {sync['ref_device_us']} us)" if "drift_ppm" in sync
+             else "")
+    say(f"{len(caps)} frames, {n_events} events; event time = Kinect device time + {sync['offset_us']} us{drift}")
 
     # ---- 3. what goes with the frames
     registration = registration_for(resolved.depth_camera, resolved.rgb_camera, resolved.T_rgb_depth)
@@ -264,4 +280,4 @@ def convert_events(src: str | os.PathLike, out: str | os.PathLike, *, sensor_siz
             "sensor_size": None if size is None else list(size)}
 
 
-__all__ = ["convert_events", "convert_recording", "load_poses", "pair_clocks"]
+__all__ = ["convert_events", "convert_recording", "frame_event_times", "load_poses", "pair_clocks"]

@@ -31,8 +31,11 @@ its output feeds ``rgbde convert`` as is), plus two optional sections::
   Keys: ``fps`` (default: the recording's), ``delta_frames`` (default: computed
   by ``rgbde.calib.sync.paper_offset``), ``event_t0_us`` (the DAVIS time of
   pulse 0; default: the pulses' times from the event file's external triggers,
-  else its first event). Or give ``{"offset_us": N}`` alone: event time =
-  Kinect device time + N.
+  else its first event). Or give ``{"offset_us": N}``: event time =
+  Kinect device time + N; with the clock drift that ``rgbde calibrate sync
+  --imu`` measures, ``{"offset_us": N, "drift_ppm": D, "ref_device_us": R}``:
+  event time = device time + N + D * 1e-6 * (device time - R) (``drift_ppm``
+  0 and ``ref_device_us`` 0 when left out, so older rig files read as before).
 
 A top-level ``T_event_rgb`` / ``T_rgb_depth`` / ``T_event_depth`` (which the
 calibration also writes) must agree with the cameras' ``T_cam_ref`` to 1e-6.
@@ -49,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.errors import InputError
+from rgbde.geometry.conventions import ratio_from_ppm
 from rgbde.geometry import CameraModel, compose, invert, validate_pose
 from rgbde.io.atomic import atomic_write_path, check_can_write_file
 from rgbde.io.json_object import load_json_object
@@ -57,20 +61,41 @@ from rgbde.io.sequence import pose_from_json
 CAMERA_NAMES = ("rgb", "depth", "event")
 AGREE_ATOL = 1e-6
 SYNC_KEYS_PAPER = ("fps", "delta_frames", "event_t0_us")
+SYNC_KEYS_OFFSET = ("offset_us", "drift_ppm", "ref_device_us")
+#: Largest clock drift a rig file may give [ppm] (crystal oscillators drift tens of ppm; 1e4 is a typo).
+MAX_DRIFT_PPM = 10_000.0
 
 
 @dataclass(frozen=True)
 class SyncSpec:
     """How event time relates to Kinect device time (see the module docstring)."""
 
-    offset_us: int | None = None  # event time = device time + offset_us
+    offset_us: int | None = None  # event time = device time + offset_us (+ the drift term)
     fps: float | None = None
     delta_frames: int | None = None
     event_t0_us: int | None = None
+    drift_ppm: float | None = None  # with offset_us: the event clock runs drift_ppm fast against the device's
+    ref_device_us: int | None = None  # with drift_ppm: the device time where the offset holds
+
+    def event_time_us(self, device_t_us):
+        """Device time(s) [us] -> event-clock time(s) [us] (int64), by ``offset_us`` and the drift.
+
+        Example:
+            >>> SyncSpec(offset_us=1_000, drift_ppm=50.0, ref_device_us=0).event_time_us([0, 10_000_000])
+            array([    1000, 10001500])
+        """
+        if self.offset_us is None:
+            raise InputError("sync", "has no offset_us: the paper's rule pairs the clocks (rgbde.recordings.convert)")
+        d = np.asarray(device_t_us, dtype=np.int64)
+        rel = (d - (self.ref_device_us or 0)).astype(np.float64)
+        return d + self.offset_us + np.rint(ratio_from_ppm(self.drift_ppm or 0.0) * rel).astype(np.int64)
 
     def to_dict(self) -> dict:
         if self.offset_us is not None:
-            return {"offset_us": self.offset_us}
+            out = {"offset_us": self.offset_us}
+            if self.drift_ppm is not None:
+                out.update(drift_ppm=self.drift_ppm, ref_device_us=self.ref_device_us or 0)
+            return out
         return {k: getattr(self, k) for k in SYNC_KEYS_PAPER if getattr(self, k) is not None}
 
 
@@ -150,14 +175,24 @@ def parse_sync(d, where: str) -> SyncSpec:
         return SyncSpec()
     if not isinstance(d, dict):
         raise InputError(where, f"sync must be an object, got {type(d).__name__}")
-    unknown = set(d) - set(SYNC_KEYS_PAPER) - {"offset_us"}
+    unknown = set(d) - set(SYNC_KEYS_PAPER) - set(SYNC_KEYS_OFFSET)
     if unknown:
         raise InputError(where, f"sync has unknown keys {sorted(unknown)}; "
-                                f"expected offset_us, or {list(SYNC_KEYS_PAPER)}")
+                                f"expected {list(SYNC_KEYS_OFFSET)}, or {list(SYNC_KEYS_PAPER)}")
     if "offset_us" in d:
-        if len(d) > 1:
-            raise InputError(where, "sync: give either offset_us alone or the paper's fps / delta_frames / event_t0_us")
-        return SyncSpec(offset_us=_integer(d["offset_us"], where, "offset_us"))
+        if set(d) & set(SYNC_KEYS_PAPER):
+            raise InputError(where, "sync: give either offset_us alone (with drift_ppm and ref_device_us where "
+                                    "calibrated) or the paper's fps / delta_frames / event_t0_us")
+        drift = d.get("drift_ppm")
+        if drift is not None and (isinstance(drift, bool) or not isinstance(drift, (int, float))
+                                  or not abs(drift) <= MAX_DRIFT_PPM):
+            raise InputError(where, f"sync.drift_ppm must be a number within +-{MAX_DRIFT_PPM:g} [ppm], got {drift!r}")
+        ref = d.get("ref_device_us")
+        return SyncSpec(offset_us=_integer(d["offset_us"], where, "offset_us"),
+                        drift_ppm=None if drift is None else float(drift),
+                        ref_device_us=None if ref is None else _integer(ref, where, "ref_device_us"))
+    if set(d) & {"drift_ppm", "ref_device_us"}:
+        raise InputError(where, "sync.drift_ppm and sync.ref_device_us need sync.offset_us")
     fps = d.get("fps")
     if fps is not None:
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (0 < fps < math.inf):
