@@ -2,7 +2,11 @@
 
 Everything here is generated from stated intrinsics, distortion, extrinsics,
 board poses and a depth bias, with seeded noise, so a user (or a test) can
-run the whole calibration and compare against the truth:
+run the whole calibration and compare against the truth. The rig is the
+default one (``rgbde.rig``: its cameras, the Kinect's depth camera and the
+mounts) as built: plus ``AS_BUILT``, a named ``BuildError`` (intrinsic offsets,
+lens distortion, a mount error of the DAVIS), so that calibration has
+something other than the nominal numbers to find.
 
 - ``make_synthetic_rig``: board observations in the depth, RGB and event
   cameras (corners with Gaussian pixel noise), the true board poses, and depth
@@ -39,6 +43,13 @@ from rgbde.geometry import (
     transform_points,
 )
 from rgbde.geometry.conventions import US_PER_S
+from rgbde.rig import (
+    default_depth_camera,
+    default_event_camera,
+    default_event_mount,
+    default_rgb_camera,
+    default_T_rgb_depth,
+)
 
 REFERENCE = "depth"
 
@@ -46,23 +57,73 @@ REFERENCE = "depth"
 # --------------------------------------------------------------------- truth
 
 
-def default_cameras() -> dict:
-    """Kinect depth (NFOV unbinned, 640x576), Kinect colour (720p) and DAVIS346, with distortion."""
-    return {
-        "depth": CameraModel(640, 576, 504.2, 504.3, 321.7, 329.4, "5", (0.12, -0.21, 0.0004, -0.0006, 0.08)),
-        "rgb": CameraModel(1280, 720, 611.8, 611.9, 639.3, 365.9, "5", (0.095, -0.12, 0.0007, -0.0004, 0.05)),
-        "event": CameraModel(346, 260, 262.4, 262.1, 171.3, 131.2, "k1k2", (-0.31, 0.11)),
-    }
+@dataclass(frozen=True)
+class BuildError:
+    """How a rig as built differs from the nominal default rig (``rgbde.rig``): what calibration must find.
+
+    The nominal rig is pinhole cameras at their data-sheet intrinsics, mounted as drawn. A
+    calibration test whose truth were those round numbers could pass by returning its start
+    values, so the synthetic rig's truth (``default_cameras``, ``default_extrinsics``) is the
+    nominal rig plus this error:
+
+    - ``intrinsics_px``: per camera, offsets ``(dfx, dfy, dcx, dcy)`` [px] added to the nominal
+      focal lengths and principal point (a camera not named has none);
+    - ``distortion``: per camera, the lens model and coefficients ``(model, coeffs)`` of
+      ``CameraModel`` (the nominal cameras have none; a camera not named stays pinhole);
+    - ``event_mount_rotvec_deg``: (3,) [deg] added to the rotation vector of the DAVIS's nominal
+      ``R_rgb_event`` (``rgbde.rig.default_event_mount``);
+    - ``event_mount_offset_m``: (3,) [m] added to the DAVIS's nominal centre in the RGB frame.
+
+    The depth-to-colour extrinsics are the Kinect's factory ones (``rgbde.rig.default_T_rgb_depth``),
+    with no error.
+    """
+
+    intrinsics_px: dict
+    distortion: dict
+    event_mount_rotvec_deg: tuple = (0.0, 0.0, 0.0)
+    event_mount_offset_m: tuple = (0.0, 0.0, 0.0)
+
+    def camera(self, name: str, nominal: CameraModel) -> CameraModel:
+        """Camera ``name`` as built: ``nominal`` with this error's intrinsic offsets and distortion."""
+        dfx, dfy, dcx, dcy = self.intrinsics_px.get(name, (0.0, 0.0, 0.0, 0.0))
+        model, coeffs = self.distortion.get(name, ("none", ()))
+        return CameraModel(nominal.width, nominal.height, nominal.fx + dfx, nominal.fy + dfy, nominal.cx + dcx,
+                           nominal.cy + dcy, model, coeffs)
 
 
-def default_extrinsics() -> dict:
-    """``T_cam_depth`` for each camera: the Kinect colour camera about 32 mm beside the
-    depth camera, tilted by 5 deg (like the factory calibration), and the DAVIS 6 cm
-    beside and 4 cm above the colour camera, toed in by 2 deg."""
-    T_rgb_depth = make_pose(matrix_from_rotvec(rad_from_deg(np.array([-4.94, 0.03, 0.07]))),
-                            np.array([-0.03208, -0.00221, 0.00388]))
-    R_rgb_event = matrix_from_rotvec(rad_from_deg(np.array([0.3, -2.0, 0.4])))
-    T_rgb_event = make_pose(R_rgb_event, np.array([0.06, -0.04, 0.005]))
+#: The synthetic rig's build error: a DAVIS whose lens is about 1% longer than nominal and whose
+#: sensor sits 1-2 px off centre, Kinect-like distortion of both Kinect cameras and strong barrel
+#: distortion of the DAVIS's wide lens, the DAVIS mounted 0.3/0.4 deg askew and 5 mm forward.
+AS_BUILT = BuildError(
+    intrinsics_px={"rgb": (0.0, 0.0, 0.0, -0.1), "event": (2.4, 2.1, -1.2, 1.7)},
+    distortion={"depth": ("5", (0.12, -0.21, 0.0004, -0.0006, 0.08)),
+                "rgb": ("5", (0.095, -0.12, 0.0007, -0.0004, 0.05)),
+                "event": ("k1k2", (-0.31, 0.11))},
+    event_mount_rotvec_deg=(0.3, 0.0, 0.4),
+    event_mount_offset_m=(0.0, 0.0, 0.005),
+)
+
+#: No build error: the synthetic rig is the nominal default rig (pinhole cameras, mounted as drawn).
+NOMINAL = BuildError(intrinsics_px={}, distortion={})
+
+
+def default_cameras(*, build_error: BuildError = AS_BUILT) -> dict:
+    """Kinect depth (NFOV unbinned, 640x576), Kinect colour (720p) and DAVIS346 of the default rig
+    (``rgbde.rig``) as built (``build_error``): ``{"depth", "rgb", "event"}`` -> ``CameraModel``."""
+    nominal = {"depth": default_depth_camera(), "rgb": default_rgb_camera(), "event": default_event_camera()}
+    return {name: build_error.camera(name, cam) for name, cam in nominal.items()}
+
+
+def default_extrinsics(*, build_error: BuildError = AS_BUILT) -> dict:
+    """``T_cam_depth`` for each camera of the default rig as built: the Kinect colour camera about
+    32 mm beside the depth camera, tilted by 5 deg (``rgbde.rig.default_T_rgb_depth``), and the DAVIS
+    6 cm beside and 4 cm above the colour camera, toed in by 2 deg (``rgbde.rig.default_event_mount``),
+    with ``build_error``'s mount error."""
+    T_rgb_depth = default_T_rgb_depth()
+    centre_in_rgb, rotvec_rgb_event_deg = default_event_mount()
+    rotvec_deg = rotvec_rgb_event_deg + np.asarray(build_error.event_mount_rotvec_deg)
+    R_rgb_event = matrix_from_rotvec(rad_from_deg(rotvec_deg))
+    T_rgb_event = make_pose(R_rgb_event, centre_in_rgb + np.asarray(build_error.event_mount_offset_m))
     T_event_depth = compose(invert(T_rgb_event), T_rgb_depth)
     return {"depth": np.eye(4), "rgb": T_rgb_depth, "event": T_event_depth}
 
@@ -397,7 +458,10 @@ def board_events(cam: CameraModel, T_cam_board_0: np.ndarray, T_cam_board_1: np.
 
 
 __all__ = [
+    "AS_BUILT",
+    "BuildError",
     "DepthBias",
+    "NOMINAL",
     "SyntheticRig",
     "SyntheticSync",
     "board_events",
