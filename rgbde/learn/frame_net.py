@@ -45,6 +45,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from rgbde.errors import InputError
+# Both nets open with a 3x3 stride-2 convolution and pool 2x2 four times: one formula of the last feature side.
+from rgbde.learn.event_net import feature_side
 
 #: Channels per input: R, G, B, relative depth (``rgbde.learn.frame_samples``).
 IN_CHANNELS = 4
@@ -91,14 +93,6 @@ class _Stem(nn.Module):
 
     def forward(self, x):
         return self.fire(self.bn(F.elu(self.conv(x))))
-
-
-def feature_side(input_size: int) -> int:
-    """Side of the last feature map for square inputs of ``input_size`` px."""
-    side = (int(input_size) - 3) // 2 + 1
-    for _ in range(4):
-        side //= 2
-    return side
 
 
 class FrameNet(nn.Module):
