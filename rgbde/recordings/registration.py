@@ -87,6 +87,7 @@ class DepthRegistration:
         dist = rgb_camera.opencv_distortion()
         self._projection = np.concatenate([[rgb_camera.fx, rgb_camera.fy, rgb_camera.cx, rgb_camera.cy],
                                            np.pad(dist, (0, 8 - dist.size))])
+        self(np.zeros((h, w), np.float32))  # compiles the kernel (or loads numba's cache) now, not on a live frame
 
     def __call__(self, depth_m: np.ndarray) -> np.ndarray:
         """Depth map (Hd, Wd) [m] of the depth camera -> (H, W) float32 [m] in the colour camera.
