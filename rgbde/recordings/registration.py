@@ -18,6 +18,11 @@ registered to the RGB camera). For every depth pixel with a measurement:
 Colour pixels that no depth pixel reaches (outside the depth camera's view,
 surfaces the depth camera cannot see, no measurement) stay 0 = missing.
 
+The steps run in a numba kernel (``_register``) that does the arithmetic of the
+first, vectorised implementation term for term and gives its result to the bit
+(``tests/registration_reference.py`` keeps that one as the reference; speed and
+the comparison with the Azure Kinect SDK's ``transformed_depth`` in docs/live.md).
+
 Convention: pixel (0, 0) is the centre of the top-left pixel; depth is the z
 coordinate in the camera frame [m] (``docs/conventions.md``).
 """
