@@ -110,16 +110,38 @@ def test_registration_agrees_with_sdk_transformed_depth(report, scene):
     assert stats["both"] > 0.5 and abs(stats["signed_median_mm"]) < 0.1  # no bias
 
 
-@pytest.mark.parametrize("scene", sdk_reference.SCENES)
-def test_pixels_only_rgbde_fills_are_a_rim_around_the_sdks(scene):
-    """Where rgbde has depth and the SDK has none, an SDK pixel with depth is at most 2 px away."""
-    import cv2
-
+def _synthetic(scene: str) -> tuple[np.ndarray, np.ndarray]:
+    """rgbde's registration [m] and the SDK's [mm] of a synthetic input."""
     rec = KinectRecording(MKV)
     dc = rec.depth_camera
     depth = m_from_mm(sdk_reference.synthetic_depth_mm(scene, dc.height, dc.width).astype(np.float64))
     ours = registration_for(dc, rec.rgb_camera, rec.T_rgb_depth)(depth)
     sdk = np.load(REF)[f"transformed_{scene}"]
     assert ours.shape == sdk.shape == (720, 1280)
+    return ours, sdk
+
+
+@pytest.mark.parametrize("scene", sdk_reference.SCENES)
+def test_pixels_only_rgbde_fills_are_a_rim_around_the_sdks(scene):
+    """Where rgbde has depth and the SDK has none, an SDK pixel with depth is at most 2 px away."""
+    import cv2
+
+    ours, sdk = _synthetic(scene)
     distance_px = cv2.distanceTransform((sdk == 0).astype(np.uint8), cv2.DIST_L2, 5)
     assert distance_px[(ours > 0) & (sdk == 0)].max() <= 2.0
+
+
+def test_at_the_depth_edge_rgbde_has_the_foreground_where_the_sdk_has_the_background():
+    """The wall at 2 m and the square at 0.5 m: where the two differ by more than 5 cm rgbde has the square
+    (its footprints reach half a depth pixel further), in a band at most 2 px wide around the SDK's square;
+    the SDK writes no depth between the two surfaces."""
+    import cv2
+
+    ours, sdk_mm = _synthetic("step")
+    sdk = m_from_mm(sdk_mm.astype(np.float64))
+    other = (ours > 0) & (sdk > 0) & (np.abs(ours - sdk) > 0.05)
+    assert other.sum() > 100 and np.all(ours[other] < sdk[other])
+    square = ((sdk > 0) & (sdk < 0.6)).astype(np.uint8)
+    distance_px = cv2.distanceTransform(1 - square, cv2.DIST_L2, 5)
+    assert distance_px[other].max() <= 2.0
+    assert not np.any((sdk > 0.6) & (sdk < 1.85))
