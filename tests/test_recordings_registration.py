@@ -207,3 +207,17 @@ def test_clipped_footprints_are_at_most_max_footprint_wide():
     runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], filled.astype(int), [0]]))))[::2]
     # 12 px wide footprints (11 of the 12 in view), each clipped to MAX_FOOTPRINT_PX, gaps between them
     assert runs.size == 11 and np.all(runs == MAX_FOOTPRINT_PX)
+
+
+def test_threads_sharing_one_registration_get_their_own_results():
+    """The kernel's work arrays are per thread: concurrent calls (nogil) do not mix their frames."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    depth_cam, rgb_cam, T = CASES["distorted"]
+    reg = DepthRegistration(depth_cam, rgb_cam, T)
+    frames = [_scene_with_edges(depth_cam, seed) for seed in range(8)]
+    expected = [reg(d) for d in frames]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(5):
+            for got, want in zip(pool.map(reg, frames), expected, strict=True):
+                np.testing.assert_array_equal(got, want)

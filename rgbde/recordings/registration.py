@@ -30,6 +30,7 @@ coordinate in the camera frame [m] (``docs/conventions.md``).
 from __future__ import annotations
 
 import functools
+import threading
 
 import numpy as np
 from numba import njit
@@ -92,6 +93,7 @@ class DepthRegistration:
         dist = rgb_camera.opencv_distortion()
         self._projection = np.concatenate([[rgb_camera.fx, rgb_camera.fy, rgb_camera.cx, rgb_camera.cy],
                                            np.pad(dist, (0, 8 - dist.size))])
+        self._scratch = threading.local()  # the kernel's work arrays, one set per calling thread
         self(np.zeros((h, w), np.float32))  # compiles the kernel (or loads numba's cache) now, not on a live frame
 
     def __call__(self, depth_m: np.ndarray) -> np.ndarray:
@@ -106,16 +108,21 @@ class DepthRegistration:
                                       f"got {depth.shape}")
         if depth.dtype not in (np.float32, np.float64):
             depth = depth.astype(np.float64)
+        work = getattr(self._scratch, "arrays", None)
+        if work is None:  # reused between calls: fresh arrays of this size cost page faults on every call
+            hd, wd = dc.height, dc.width
+            work = self._scratch.arrays = (np.zeros((hd + 2, wd + 2)), np.empty((hd + 1, wd + 1)),
+                                           np.empty((hd + 1, wd + 1)), np.empty((hd + 1, wd + 1)))
         out = np.zeros((rc.height, rc.width), dtype=np.float32)
         _register(np.ascontiguousarray(depth), self._rays, self._corner_rays_x, self._corner_rays_y,
                   self.T_rgb_depth, self._projection, rc.distortion != "none", self._xy_box, SURFACE_TOLERANCE,
-                  MAX_FOOTPRINT_PX, out)
+                  MAX_FOOTPRINT_PX, out, *work)
         return out
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _register(depth, rays_xy, corner_rays_x, corner_rays_y, T_rgb_depth, camera, distorted, view_box,
-              surface_tolerance, max_footprint, out):  # pragma: no cover - numba
+              surface_tolerance, max_footprint, out, zp, zc, u, v):  # pragma: no cover - numba
     """The splat of ``DepthRegistration.__call__`` (its steps 1-4) into ``out`` (H, W) float32, zeros.
 
     A corner whose measured pixels all lie on one surface has the same depth for each of them,
@@ -123,7 +130,8 @@ def _register(depth, rays_xy, corner_rays_x, corner_rays_y, T_rgb_depth, camera,
     run as vector code (passes 1 and 2); at depth edges each pixel projects its own (pass 3).
     ``corner_rays_x``/``_y`` (Hd + 1, Wd + 1): the corners' normalised rays;
     ``camera`` = (fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6) of the colour camera;
-    ``view_box`` = (x0, x1, y0, y1) from ``_view_box``.
+    ``view_box`` = (x0, x1, y0, y1) from ``_view_box``. Work arrays, overwritten: ``zp`` (Hd + 2, Wd + 2),
+    zeros on its border; ``zc``, ``u``, ``v`` (Hd + 1, Wd + 1).
     """
     hd, wd = depth.shape
     h, w = out.shape
@@ -134,12 +142,12 @@ def _register(depth, rays_xy, corner_rays_x, corner_rays_y, T_rgb_depth, camera,
     projection = (camera[0], camera[1], camera[2], camera[3], camera[4], camera[5], camera[6], camera[7], camera[8],
                   camera[9], camera[10], camera[11])
     box = (view_box[0], view_box[1], view_box[2], view_box[3])
-    zp = np.zeros((hd + 2, wd + 2))  # the measurements [m] with a border of zeros: pixel (r, c) at (r + 1, c + 1)
+    # zp: the measurements [m] with a border of zeros: pixel (r, c) at (r + 1, c + 1)
     for r in range(hd):
         for c in range(wd):
             zp[r + 1, c + 1] = _measured(depth[r, c])
     # pass 1: the depth of every corner (cr, cc) whose pixels (cr - 1 .. cr, cc - 1 .. cc) lie on one surface
-    zc = np.empty((hd + 1, wd + 1))  # [m]; NaN: no measurement, or a depth edge
+    # zc [m]; NaN: no measurement, or a depth edge
     for cr in range(hd + 1):
         for cc in range(wd + 1):
             a, b, c, d = zp[cr, cc], zp[cr, cc + 1], zp[cr + 1, cc], zp[cr + 1, cc + 1]
@@ -150,9 +158,7 @@ def _register(depth, rays_xy, corner_rays_x, corner_rays_y, T_rgb_depth, camera,
                      min(c if c > 0.0 else np.inf, d if d > 0.0 else np.inf))
             # each pixel's surface holds all the others iff the nearest's holds the farthest (rounding is monotonic)
             zc[cr, cc] = total / count if hi - lo <= surface_tolerance * lo else np.nan  # count 0: lo = inf
-    # pass 2: their colour pixels
-    u = np.empty((hd + 1, wd + 1))
-    v = np.empty((hd + 1, wd + 1))
+    # pass 2: their colour pixels (u, v)
     for cr in range(hd + 1):
         for cc in range(wd + 1):
             u[cr, cc], v[cr, cc] = _colour_pixel(corner_rays_x[cr, cc], corner_rays_y[cr, cc], zc[cr, cc], T,
