@@ -34,8 +34,11 @@ def register(sub) -> None:
         "the previous frame).",
     )
     # extend: `--data a.h5 b.h5` and `--data a.h5 --data b.h5` both evaluate both (a plain nargs="+" keeps the last).
-    p.add_argument("--data", type=Path, nargs="+", action="extend", required=True,
+    p.add_argument("--data", type=Path, nargs="+", action="extend",
                    help="sequences (.h5 or paper-layout folders); repeat or list several")
+    p.add_argument("--merge", type=Path, nargs="+", action="extend", metavar="SUMMARY.json",
+                   help="instead of --data: merge the JSON summaries of evaluations run apart (`--json` output or "
+                        "OUT/results.json; e.g. one process per sequence) into the summary of them all")
     p.add_argument("--trackers", type=_trackers, default=["frame", "cascade", "icp"],
                    help="comma-separated: " + ", ".join(TRACKERS))
     p.add_argument("--fps", type=arg_types.positive_int_list, default=[30, 15, 10],
@@ -126,6 +129,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from rgbde.track.evaluate import evaluate_sequences, failure_table, summarise
     from rgbde.track.protocol import Protocol
 
+    if args.merge is not None:
+        return _run_merge(args)
+    if args.data is None:
+        raise InputError("--data", "is needed (sequences to evaluate), or --merge with evaluation summaries")
     sequences = {}
     with OutputPlan(inputs=_inputs(args), overwrite=args.overwrite) as plan:
         paths = {}
@@ -152,6 +159,37 @@ def run_evaluate(args: argparse.Namespace) -> int:
         if args.out is not None:
             print(f"\nwrote {args.out}/results.json, failures.png, error_vs_speed.png"
                   + ("" if args.no_video else " and overlay videos"))
+    return 0
+
+
+def _run_merge(args: argparse.Namespace) -> int:
+    """``rgbde evaluate --merge``: one summary (and results.json, failures.png with --out) of several."""
+    from rgbde.io.json_object import load_json_object
+    from rgbde.io.outputs import OutputPlan
+    from rgbde.track.evaluate import failure_table
+    from rgbde.track.summary_merge import merge_summaries
+    from rgbde.viz.plots import failures_plot
+
+    if args.data is not None:
+        raise InputError("--merge", "merges finished evaluations; give it without --data")
+    summary = merge_summaries([load_json_object(p) for p in args.merge], [str(p) for p in args.merge])
+    with OutputPlan(inputs={"--merge": args.merge}, overwrite=args.overwrite) as plan:
+        if args.out is not None:
+            paths = output_paths(args.out)
+            results = plan.file(paths["results"], "--out")
+            figure = plan.file(paths["failures"], "--out")
+            results.write_text(json.dumps(summary, indent=2) + "\n")
+            failures_plot(summary, figure)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        fps = list(summary["frames"])
+        print(failure_table(summary))
+        print("\nfailures per 1000 frames: " + "; ".join(
+            f"{t} " + " / ".join(f"{v:.0f}" if v is not None else "-" for v in row.values())
+            for t, row in summary["failures_per_1000"].items()) + f" (at {' / '.join(fps)} fps)")
+        if args.out is not None:
+            print(f"\nwrote {args.out}/results.json, failures.png")
     return 0
 
 
