@@ -145,3 +145,61 @@ def test_at_the_depth_edge_rgbde_has_the_foreground_where_the_sdk_has_the_backgr
     distance_px = cv2.distanceTransform(1 - square, cv2.DIST_L2, 5)
     assert distance_px[other].max() <= 2.0
     assert not np.any((sdk > 0.6) & (sdk < 1.85))
+
+
+# --------------------------------------------------------------------------- what the SDK's playback needs of a file
+
+
+def sdk_view(path: Path) -> tuple[dict[str, str], list[str]]:
+    """What ``k4a_playback_open`` sees of a Matroska file: each track's (name -> CodecID), and the name of
+    the first SimpleTag of each Tag element (the SDK's ``get_tag`` looks at no other; matroska_read.cpp)."""
+    from rgbde.recordings.mkv import _vint
+
+    buf = path.read_bytes()
+
+    def children(start: int, end: int):
+        i = start
+        while i < end:
+            eid, j, _ = _vint(buf, i, keep_marker=True)
+            size, j, unknown = _vint(buf, j, keep_marker=False)
+            stop = end if unknown else j + size
+            yield eid, j, stop
+            i = stop
+
+    _, i, _ = _vint(buf, 0, keep_marker=True)  # the EBML header
+    size, i, _ = _vint(buf, i, keep_marker=False)
+    (seg_id, seg_start, seg_end), = children(i + size, len(buf))
+    assert seg_id == 0x18538067
+    codecs, first_tags = {}, []
+    for eid, s, e in children(seg_start, seg_end):
+        if eid == 0x1654AE6B:  # Tracks
+            for _, ts, te in (c for c in children(s, e) if c[0] == 0xAE):  # TrackEntry
+                fields = {k: buf[a:b] for k, a, b in children(ts, te)}
+                codecs[fields.get(0x536E, b"").decode()] = fields.get(0x86, b"").decode()  # Name, CodecID
+        elif eid == 0x1254C367:  # Tags
+            for _, gs, ge in children(s, e):  # Tag
+                simple = [(a, b) for k, a, b in children(gs, ge) if k == 0x67C8]
+                if simple:
+                    name = [buf[a:b] for k, a, b in children(*simple[0]) if k == 0x45A3]
+                    first_tags.append(name[0].decode() if name else "")
+    return codecs, first_tags
+
+
+def test_the_sdk_view_of_a_k4arecorder_file():
+    """The shipped recording (k4arecorder): every video track VFW, every K4A tag first in its own Tag."""
+    codecs, first_tags = sdk_view(MKV)
+    assert codecs == {"COLOR": "V_MS/VFW/FOURCC", "DEPTH": "V_MS/VFW/FOURCC", "IR": "V_MS/VFW/FOURCC",
+                      "IMU": "S_K4A/IMU"}
+    assert {"K4A_COLOR_MODE", "K4A_DEPTH_MODE", "K4A_IR_MODE", "K4A_START_OFFSET_NS"} <= set(first_tags)
+
+
+@pytest.mark.xfail(strict=True, reason="docs/live.md, 'The SDK's playback of files rgbde writes': FFmpeg writes "
+                                       "COLOR as V_MJPEG and groups a track's tags in one Tag element")
+def test_files_rgbde_writes_are_what_the_sdk_playback_needs(tmp_path):
+    from rgbde.live.writers import remux_kinect
+
+    copy = tmp_path / "copy.mkv"
+    remux_kinect(MKV, copy, 10**9)
+    codecs, first_tags = sdk_view(copy)
+    assert codecs["COLOR"] == codecs["DEPTH"] == codecs["IR"] == "V_MS/VFW/FOURCC"
+    assert {"K4A_COLOR_MODE", "K4A_DEPTH_MODE", "K4A_IR_MODE", "K4A_START_OFFSET_NS"} <= set(first_tags)
