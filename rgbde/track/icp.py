@@ -219,13 +219,39 @@ def refine_pose_icp(depth: np.ndarray | None, camera: CameraModel, mesh, T_init:
     return T_new, True, IcpStats("accepted", **counts)
 
 
+class IcpFitter:
+    """``refine_pose_icp`` bound to one object, camera, renderer and settings: ``fit(depth, T_init, accept)``.
+
+    Args:
+        mesh: the object's ``rgbde.render.Mesh``.
+        diameter_m: object width [m]; sets the search box around the starting pose.
+        camera: the camera the depth is registered to.
+        renderer: a ``rgbde.render.Renderer`` (default: a new one).
+        settings: ICP's parameters (``IcpSettings``).
+    """
+
+    def __init__(self, mesh, diameter_m: float, camera: CameraModel, *, renderer=None,
+                 settings: IcpSettings = IcpSettings()):
+        from rgbde.render import Renderer
+
+        self.mesh = mesh
+        self.diameter_m = float(diameter_m)
+        self.camera = camera
+        self.renderer = renderer or Renderer()
+        self.settings = settings
+
+    def __call__(self, depth: np.ndarray | None, T_init: np.ndarray,
+                 accept: Acceptance | None = None) -> tuple[np.ndarray, bool, IcpStats]:
+        """``refine_pose_icp(depth, ..., T_init, accept=accept)`` with the bound object and settings."""
+        return refine_pose_icp(depth, self.camera, self.mesh, T_init, diameter_m=self.diameter_m,
+                               renderer=self.renderer, settings=self.settings, accept=accept)
+
+
 class IcpTracker:
     """Point-to-plane ICP tracker (Open3D) on the RGB-D frame: ``refine_pose_icp`` from the previous pose.
 
     Args:
-        mesh: the object's ``rgbde.render.Mesh``.
-        diameter_m: object width [m]; sets the search box around the previous pose.
-        rgb_camera: the camera the depth is registered to.
+        mesh, diameter_m, rgb_camera, renderer: as for ``IcpFitter``.
         settings: ICP's parameters (``IcpSettings``); a step whose ICP does not
             converge (too few points, fitness below ``min_fitness``) keeps the
             pose and is ``lost``.
@@ -235,13 +261,7 @@ class IcpTracker:
 
     def __init__(self, mesh, diameter_m: float, rgb_camera: CameraModel, *, renderer=None,
                  settings: IcpSettings = IcpSettings()):
-        from rgbde.render import Renderer
-
-        self.mesh = mesh
-        self.diameter_m = float(diameter_m)
-        self.camera = rgb_camera
-        self.renderer = renderer or Renderer()
-        self.settings = settings
+        self.fit = IcpFitter(mesh, diameter_m, rgb_camera, renderer=renderer, settings=settings)
         self.T_rgb_obj = np.eye(4)
         self.lost = False
 
@@ -250,8 +270,7 @@ class IcpTracker:
         self.lost = False
 
     def step(self, observation: Observation) -> np.ndarray:
-        T, accepted, _ = refine_pose_icp(observation.depth, self.camera, self.mesh, self.T_rgb_obj,
-                                         diameter_m=self.diameter_m, renderer=self.renderer, settings=self.settings)
+        T, accepted, _ = self.fit(observation.depth, self.T_rgb_obj)
         self.lost = not accepted
         self.T_rgb_obj = T
         return T.copy()
@@ -262,5 +281,5 @@ def model_points_in_camera(mesh, T_cam_obj: np.ndarray) -> np.ndarray:
     return transform_points(T_cam_obj, np.asarray(mesh.vertices, dtype=np.float64))
 
 
-__all__ = ["Acceptance", "IcpSettings", "IcpStats", "IcpTracker", "backproject", "fit_quality",
+__all__ = ["Acceptance", "IcpFitter", "IcpSettings", "IcpStats", "IcpTracker", "backproject", "fit_quality",
            "model_points_in_camera", "refine_pose_icp", "visible_clouds", "invert"]

@@ -17,7 +17,7 @@ from collections import Counter
 import numpy as np
 
 from rgbde.track.base import Observation
-from rgbde.track.icp import Acceptance, IcpSettings, IcpStats, refine_pose_icp
+from rgbde.track.icp import Acceptance, IcpFitter, IcpSettings, IcpStats
 
 #: The suffix that names a tracker followed by the ICP correction (``cascade+icp``).
 ICP_SUFFIX = "+icp"
@@ -29,8 +29,8 @@ class IcpRefinedTracker:
     Args:
         tracker: any ``rgbde.track.base.Tracker``; its ``reset`` is how the
             kept correction becomes its pose for the next step.
-        mesh, diameter_m, rgb_camera, renderer: as for ``refine_pose_icp``.
-        settings: ICP's parameters; accept: when a correction is kept.
+        mesh, diameter_m, rgb_camera, renderer, settings: as for ``rgbde.track.icp.IcpFitter``.
+        accept: when a correction is kept.
 
     ``reasons`` counts the outcomes (``IcpStats.reason``) since construction;
     ``last_stats`` is the last step's ``IcpStats``.
@@ -38,15 +38,9 @@ class IcpRefinedTracker:
 
     def __init__(self, tracker, mesh, diameter_m: float, rgb_camera, *, renderer=None,
                  settings: IcpSettings = IcpSettings(), accept: Acceptance = Acceptance()):
-        from rgbde.render import Renderer
-
         self.tracker = tracker
         self.name = tracker.name + ICP_SUFFIX
-        self.mesh = mesh
-        self.diameter_m = float(diameter_m)
-        self.camera = rgb_camera
-        self.renderer = renderer or Renderer()
-        self.settings = settings
+        self.fit = IcpFitter(mesh, diameter_m, rgb_camera, renderer=renderer, settings=settings)
         self.accept = accept
         self.reasons: Counter = Counter()
         self.last_stats: IcpStats | None = None
@@ -68,9 +62,7 @@ class IcpRefinedTracker:
         if self.tracker.lost:
             self.last_stats = IcpStats("tracker lost")
         else:
-            T, accepted, self.last_stats = refine_pose_icp(
-                observation.depth, self.camera, self.mesh, T_learned, diameter_m=self.diameter_m,
-                renderer=self.renderer, settings=self.settings, accept=self.accept)
+            T, accepted, self.last_stats = self.fit(observation.depth, T_learned, self.accept)
             if accepted:
                 self.tracker.reset(T)
                 T_learned = T
