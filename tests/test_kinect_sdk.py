@@ -177,7 +177,7 @@ def sdk_view(path: Path) -> tuple[dict[str, str], list[str]]:
                 fields = {k: buf[a:b] for k, a, b in children(ts, te)}
                 codecs[fields.get(0x536E, b"").decode()] = fields.get(0x86, b"").decode()  # Name, CodecID
         elif eid == 0x1254C367:  # Tags
-            for _, gs, ge in children(s, e):  # Tag
+            for _, gs, ge in (c for c in children(s, e) if c[0] == 0x7373):  # Tag (not the CRC-32 beside them)
                 simple = [(a, b) for k, a, b in children(gs, ge) if k == 0x67C8]
                 if simple:
                     name = [buf[a:b] for k, a, b in children(*simple[0]) if k == 0x45A3]
@@ -193,13 +193,14 @@ def test_the_sdk_view_of_a_k4arecorder_file():
     assert {"K4A_COLOR_MODE", "K4A_DEPTH_MODE", "K4A_IR_MODE", "K4A_START_OFFSET_NS"} <= set(first_tags)
 
 
-@pytest.mark.xfail(strict=True, reason="docs/live.md, 'The SDK's playback of files rgbde writes': FFmpeg writes "
-                                       "COLOR as V_MJPEG and groups a track's tags in one Tag element")
 def test_files_rgbde_writes_are_what_the_sdk_playback_needs(tmp_path):
+    """remux_kinect's copy of the shipped recording (what ``rgbde record`` writes for a file source): every track
+    as k4arecorder writes it, and every tag the SDK looks for first in a Tag of its own."""
     from rgbde.live.writers import remux_kinect
 
     copy = tmp_path / "copy.mkv"
-    remux_kinect(MKV, copy, 10**9)
+    assert remux_kinect(MKV, copy, 10**9) == 4  # three frames and the IMU block
     codecs, first_tags = sdk_view(copy)
-    assert codecs["COLOR"] == codecs["DEPTH"] == codecs["IR"] == "V_MS/VFW/FOURCC"
+    assert codecs == sdk_view(MKV)[0]
+    assert set(first_tags) == set(sdk_view(MKV)[1])
     assert {"K4A_COLOR_MODE", "K4A_DEPTH_MODE", "K4A_IR_MODE", "K4A_START_OFFSET_NS"} <= set(first_tags)

@@ -7,7 +7,7 @@ import socket
 import subprocess
 import sys
 import time
-from fractions import Fraction
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,46 +16,27 @@ import pytest
 from rgbde.cli.main import main
 from rgbde.events import make_events
 from rgbde.io import load_sequence
-from rgbde.live.writers import _fix_vfw_headers, _set_microsecond_timestamps
 from rgbde.recordings.aedat4 import Aedat4Events
 from rgbde.recordings.event_files import write_events
 from rgbde.recordings.mkv import KinectRecording
+from rgbde.recordings.mkv_write import FRAME_PERIOD_NS, K4aMkvWriter, k4a_blocks, k4a_layout_of
+from test_kinect_sdk import sdk_view
 
 DATA = Path(__file__).parent / "data" / "kinect" / "pyk4a_recording.mkv"
 PERIOD_US = 33_333
 
 
 def repeated_mkv(dst: Path, n: int) -> Path:
-    """pyk4a's one-capture recording repeated ``n`` times at 30 fps (frame k at +k * 33 333 us)."""
-    import av
-
-    inp = av.open(str(DATA))
-    out = av.open(str(dst), "w", format="matroska", options={"allow_raw_vfw": "1"})
-    for k, v in inp.metadata.items():
-        out.metadata[k] = v
-    streams = {}
-    for s in inp.streams:
-        if s.type == "video" and s.metadata.get("title") in ("COLOR", "DEPTH"):
-            o = out.add_stream_from_template(s)
-            for k, v in s.metadata.items():
-                o.metadata[k] = v
-            o.codec_context.codec_tag = s.codec_context.codec_tag
-            streams[s.index] = o
-        elif s.type == "attachment":
-            out.add_attachment(s.name, s.mimetype, bytes(s.data))
-    packets = [p for p in inp.demux([inp.streams[i] for i in streams]) if p.size and p.pts is not None]
-    for k in range(n):
-        for p in packets:
-            t_us = int(p.pts) + k * PERIOD_US  # the Kinect's time base is 1 us
-            q = av.Packet(bytes(p))
-            q.pts, q.dts, q.time_base = t_us, t_us, Fraction(1, 1000)
-            q.is_keyframe = True
-            q.stream = streams[p.stream.index]
-            out.mux(q)
-    out.close()
-    inp.close()
-    _set_microsecond_timestamps(dst)
-    _fix_vfw_headers(dst, ["DEPTH"])
+    """pyk4a's one-capture recording, colour and depth, repeated ``n`` times at 30 fps (frame k at +k * 33 333 us),
+    written as libk4arecord lays out a 30 fps recording (``rgbde.recordings.mkv_write``)."""
+    rec = KinectRecording(DATA)
+    tracks, tags, attachments = k4a_layout_of(rec, ("COLOR", "DEPTH"))
+    tracks = [replace(t, frame_period_ns=FRAME_PERIOD_NS[30]) for t in tracks]
+    blocks = list(k4a_blocks(rec, ("COLOR", "DEPTH")))
+    with K4aMkvWriter(dst, tracks, tags=tags, attachments=attachments) as out:
+        for k in range(n):
+            for name, t_us, data, _ in blocks:
+                out.write(name, t_us + k * PERIOD_US, data)  # the Kinect's time base is 1 us
     return dst
 
 
@@ -111,7 +92,11 @@ def test_record_then_convert_round_trip(inputs, tmp_path, capsys):
     clock = json.loads((out / "clock.json").read_text())
     assert clock["frame_device_t_us"] == [800_222 + k * PERIOD_US for k in range(60)]
     assert clock["kinect"]["num_samples"] == 60 and clock["events"]["num_samples"] > 0
-    # The MKV holds the captures, bit for bit; the AEDAT 4 file the events that arrived, in order.
+    # The MKV holds the captures, bit for bit, laid out as the SDK's playback needs; the AEDAT 4 file the events
+    # that arrived, in order.
+    codecs, first_tags = sdk_view(out / "kinect.mkv")
+    assert codecs == {"COLOR": "V_MS/VFW/FOURCC", "DEPTH": "V_MS/VFW/FOURCC"}
+    assert {"K4A_COLOR_MODE", "K4A_DEPTH_MODE", "K4A_START_OFFSET_NS", "K4A_CALIBRATION_FILE"} <= set(first_tags)
     rec = KinectRecording(out / "kinect.mkv")
     assert [c.t_us for c in rec.captures(("color", "depth"), decode=False)] == clock["frame_device_t_us"]
     src = KinectRecording(inputs["mkv6"]).captures(("color", "depth"))
