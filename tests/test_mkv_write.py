@@ -234,3 +234,14 @@ def test_a_recording_in_a_format_the_sdk_does_not_play_is_refused(tmp_path):
             c.mux(p)
     with pytest.raises(InputError, match="h264.mkv.*COLOR track .*not a Kinect format"):
         k4a_layout_of(KinectRecording(path))
+
+
+def test_ir_without_depth_keeps_the_depth_mode_the_sdk_needs(tmp_path):
+    """An IR track copied without its DEPTH track: K4A_DEPTH_MODE becomes a tag of the file, as libk4arecord
+    writes it for passive IR (the SDK's playback refuses IR without it)."""
+    out = tmp_path / "ir.mkv"
+    assert remux_kinect(MKV, out, 10**9, tracks=("IR",)) == 1
+    tags = layout(out)["tags"]
+    assert ("K4A_DEPTH_MODE", "NFOV_UNBINNED", "", None) in tags and ("K4A_IR_MODE", "ACTIVE", "TRACK", "IR") in tags
+    ir = next(KinectRecording(out).frames("ir")).image
+    np.testing.assert_array_equal(ir, next(KinectRecording(MKV).frames("ir")).image)

@@ -13,11 +13,15 @@ writes new UIDs and a ``DURATION`` tag, and cannot mux the IMU track at all.
 Patching its output means growing the Tracks and Tags elements in place
 (every CodecID and CodecPrivate longer, one Tag per tag) and then moving or
 re-pointing what follows (SeekHead, Cues, cluster positions), all keyed to
-FFmpeg's layout of the day. No maintained Python library writes Matroska with
-chosen codec IDs: the venv has PyAV only, and PyPI offers generic EBML
-(de)serialisers (``ebmlite``) but no Matroska muxer. The part of Matroska
-libk4arecord uses is small (an element is an ID, a size and a payload), so
-this module writes it directly, laid out as the shipped k4arecorder file
+FFmpeg's layout of the day, and it would still leave the IMU out. No
+maintained Python library muxes Matroska with chosen codec IDs: rgbde's
+environment has PyAV (FFmpeg) only; PyPI has generic EBML codecs
+(``ebmlite``, maintained; ``python-ebml``, last released 2014) and wrappers of
+mkvtoolnix's command-line tools, none of which lays out clusters, blocks, cues
+and seek positions. An EBML codec would replace only the few lines below
+that encode an element (an ID, a size, a payload), so it is not worth a
+dependency; this module writes the part of Matroska libk4arecord uses
+directly, laid out as the shipped k4arecorder file
 ``tests/data/kinect/pyk4a_recording.mkv`` is (``tests/test_mkv_write.py``
 compares the two element by element):
 
@@ -35,9 +39,12 @@ compares the two element by element):
   video frame).
 
 A file that is never closed (the process killed) is still readable up to its
-last finished cluster: the Segment is written with the "unknown" size and the
-Cues' SeekHead entry and the Duration as Void elements, and ``close`` fills
-them in (rgbde's reader and FFmpeg read a segment of unknown size).
+last finished cluster: the Segment is written with the "unknown" size, the
+Cues' SeekHead entry and the Duration as Void elements, each cluster is
+flushed whole, and ``close`` fills them in (rgbde's reader, FFmpeg and the
+SDK's playback read such a file: tests/test_mkv_write.py, docs/live.md). A
+file closed without a block gets one empty cluster, without which FFmpeg
+does not open it.
 
 What is not written: DateUTC (the source's date is not kept), custom tracks
 and attachments other than the calibration, per-track tags other than the
@@ -217,7 +224,9 @@ class K4aMkvWriter:
     ``tags``: the file's other tags, (name, value) in order (``K4A_DEPTH_DELAY_NS``, ``K4A_START_OFFSET_NS``,
     ...). Blocks go in with ``write(track, file_t_us, data)``, times in the file's microseconds (device time
     minus ``K4A_START_OFFSET_NS``), non-decreasing within a track; a cluster holds at most
-    ``MAX_BLOCK_OFFSET_US`` of them.
+    ``MAX_BLOCK_OFFSET_US`` of them. The file is written where ``path`` says, growing cluster by cluster (a
+    reader of a file being written sees the clusters so far); for an all-or-nothing output write to
+    ``rgbde.io.atomic.atomic_write_path`` (``remux_kinect`` does).
     """
 
     def __init__(self, path: str | os.PathLike, tracks: list[K4aTrack], *, tags: list[tuple[str, str]] = (),
@@ -404,6 +413,11 @@ def k4a_layout_of(rec, tracks: tuple[str, ...] = ("COLOR", "DEPTH", "IR", "IMU")
                                        "the SDK's playback reads (MJPG, BGRA, NV12, YUY2, b16g at 5/15/30 fps)")
         out.append(K4aTrack(name, uid, fourcc, t.width, t.height, period, t.mode))
     tags = [(k, v) for k, v in rec.tags.items() if k == k.upper() and k.upper() not in _NOT_COPIED]
+    names = {t.name for t in out}
+    depth = rec.tracks.get("depth")
+    if "IR" in names and "DEPTH" not in names and "K4A_DEPTH_MODE" not in rec.tags and depth and depth.mode:
+        tags.insert(0, ("K4A_DEPTH_MODE", depth.mode))  # the SDK needs the mode of an IR track (libk4arecord's
+        # passive-IR files carry it so, without a DEPTH track)
     attachments = []
     if rec.calibration_json is not None:
         attachments.append(K4aAttachment("calibration.json", rec.calibration_json, new_uid(taken),
