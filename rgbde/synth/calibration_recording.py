@@ -246,6 +246,17 @@ def sweep_pose(T_mid: np.ndarray, s: float, direction: np.ndarray, axis: np.ndar
     return make_pose(R, T_mid[:3, 3] + direction * config.sweep_m * a)
 
 
+def moving_board_pose(view: dict, t_davis_us, config) -> np.ndarray:
+    """``T_event_board`` (4, 4) of a moving-pattern view (an entry of truth.json's ``views``) at DAVIS time ``t_davis_us``.
+
+    The truth of a window of events: the board's pose at the window's reference time, as the sweep placed it.
+    """
+    t0, t1 = view["t_start_davis_us"], view["t_end_davis_us"]
+    s = float(np.clip((float(t_davis_us) - t0) / (t1 - t0), 0.0, 1.0)) - 0.5
+    return sweep_pose(np.asarray(view["T_event_board"], np.float64), s, np.asarray(view["sweep_direction"]),
+                      np.asarray(view["sweep_axis"]), config)
+
+
 # ------------------------------------------------------------------ IMU
 
 
@@ -490,4 +501,5 @@ def write_davis_aedat4(path: Path, events: np.ndarray, size: tuple[int, int], ap
 
 
 __all__ = ["BoardRenderer", "CalibrationRecordingConfig", "ImuTruth", "PATTERNS", "board_texture", "davis_time_us",
-           "imu_samples", "kinect_time_us", "simulate_calibration", "write_davis_aedat4"]
+           "imu_samples", "kinect_time_us", "moving_board_pose", "simulate_calibration", "sweep_pose",
+           "write_davis_aedat4"]
