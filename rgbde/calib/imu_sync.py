@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rgbde.errors import InputError, check_shape
+from rgbde.geometry.conventions import US_PER_S, ratio_from_ppm, s_from_ms, s_from_us
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,7 @@ class ImuSyncResult:
     def davis_time_us(self, t_kinect_us):
         """Kinect device time -> DAVIS time [us] (float)."""
         t = np.asarray(t_kinect_us, np.float64)
-        return t + self.offset_us + self.drift_ppm * 1e-6 * (t - self.ref_kinect_us)
+        return t + self.offset_us + ratio_from_ppm(self.drift_ppm) * (t - self.ref_kinect_us)
 
     def rig_sync(self) -> dict:
         """The rig file's ``sync`` entry: ``offset_us`` (integer) and the drift."""
@@ -133,13 +134,13 @@ def synchronise_imus(kinect: ImuSamples, davis: ImuSamples, *, rate_hz: float = 
         if imu.t_us.size < 10:
             raise InputError(imu.source or name, f"the {name} IMU has {imu.t_us.size} samples; need a recording "
                                                  "with the IMU on")
-    dt = 1e6 / rate_hz
+    dt = US_PER_S / rate_hz
     tk0, ak = _resample(kinect, dt)
     td0, ad = _resample(davis, dt)
     n_min = int(min(min_overlap_s * rate_hz, 0.5 * min(ak.size, ad.size)))
     if min(ak.size, ad.size) * dt < 2e6:
         raise InputError(kinect.source if ak.size < ad.size else davis.source,
-                         f"the IMU streams are too short ({ak.size * dt / 1e6:.1f} s, {ad.size * dt / 1e6:.1f} s) "
+                         f"the IMU streams are too short ({s_from_us(ak.size * dt):.1f} s, {s_from_us(ad.size * dt):.1f} s) "
                          "to correlate: record at least 10 s of the rig waved by hand")
     # global: NCC over all lags with enough overlap (FFT for the products, cumulative sums for the norms)
     n = ak.size + ad.size
@@ -172,7 +173,7 @@ def synchronise_imus(kinect: ImuSamples, davis: ImuSamples, *, rate_hz: float = 
     global_offset = td0 - tk0 + lag_global * dt
     # windows along the Kinect stream
     n_win = int(window_s * rate_hz)
-    half = int(np.ceil(search_ms * rate_hz / 1000.0))
+    half = int(np.ceil(s_from_ms(search_ms) * rate_hz))
     windows, warnings = [], []
     for start in range(0, ak.size - n_win + 1, n_win):
         seg = ak[start:start + n_win]
@@ -219,7 +220,7 @@ def synchronise_imus(kinect: ImuSamples, davis: ImuSamples, *, rate_hz: float = 
         return ImuSyncResult(float(y[0]), float(s[0]), 0.0, None, int(round(used[0]["t_kinect_us"])), float(global_offset),
                              float(exact[k]), windows, None, warnings)
     W = 1.0 / s ** 2
-    X = np.stack([np.ones_like(t), t * 1e-6], axis=1)  # drift column in us per s = ppm
+    X = np.stack([np.ones_like(t), s_from_us(t)], axis=1)  # drift column in us per s = ppm
     cov = np.linalg.inv(X.T @ (X * W[:, None]))
     beta = cov @ (X.T @ (W * y))
     res = y - X @ beta

@@ -502,6 +502,9 @@ def _sync_imu(args, out: Path, report: Path | None) -> int:
           f"(t_kinect - {res.ref_kinect_us} us); drift {drift}; {len(used)} of {len(res.windows)} windows of "
           f"{args.window_s:g} s used (global correlation {res.global_correlation:.4f})")
     _print_warnings(res.warnings)
+    import json
+
+    print(f"rig file: \"sync\": {json.dumps(res.rig_sync())} (rgbde convert and the live path apply offset and drift)")
     save_json(out, res.to_dict())
     if report is not None:
         _imu_sync_report(res, report)
@@ -514,11 +517,13 @@ def _imu_sync_report(res, path: Path) -> None:
     fig = _figure(7, 4.2)
     ax = fig.add_subplot(1, 1, 1)
     used = [w for w in res.windows if w.get("used")]
-    t = np.array([w["t_kinect_us"] for w in used]) * 1e-6
+    from rgbde.geometry.conventions import US_PER_S, s_from_us
+
+    t_us = np.array([w["t_kinect_us"] for w in used], dtype=np.float64)
     y = np.array([w["offset_us"] for w in used])
-    ax.errorbar(t, y - res.offset_us, yerr=[w["std_us"] for w in used], fmt="o", label="window offsets")
-    tt = np.linspace(t.min(), t.max(), 2) if t.size else np.zeros(0)
-    ax.plot(tt, res.davis_time_us(tt * 1e6) - tt * 1e6 - res.offset_us, label=f"fit: {res.drift_ppm:.2f} ppm")
+    ax.errorbar(s_from_us(t_us), y - res.offset_us, yerr=[w["std_us"] for w in used], fmt="o", label="window offsets")
+    tt_us = np.linspace(t_us.min(), t_us.max(), 2) if t_us.size else np.zeros(0)
+    ax.plot(tt_us / US_PER_S, res.davis_time_us(tt_us) - tt_us - res.offset_us, label=f"fit: {res.drift_ppm:.2f} ppm")
     ax.set_xlabel("Kinect device time [s]")
     ax.set_ylabel(f"offset - {res.offset_us:.0f} [us]")
     ax.legend()

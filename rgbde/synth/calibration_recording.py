@@ -58,7 +58,7 @@ from rgbde.calib.synthetic import camera_rays, default_cameras, default_extrinsi
 from rgbde.calib.targets import Chessboard
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE
-from rgbde.geometry.conventions import deg_from_rad
+from rgbde.geometry.conventions import US_PER_S, deg_from_rad, ratio_from_ppm, s_from_ms, s_from_us, us_from_s
 from rgbde.recordings.imu_aedat4 import STANDARD_GRAVITY_M_S2
 from rgbde.geometry import CameraModel, compose, invert, make_pose, matrix_from_rotvec, rad_from_deg, transform_points
 
@@ -121,13 +121,13 @@ class CalibrationRecordingConfig:
 def davis_time_us(t_kinect_us, offset_us: float, drift_ppm: float, ref_kinect_us: float = 0.0):
     """Kinect device time -> DAVIS time [us] (float), by the clock model of the module docstring."""
     t = np.asarray(t_kinect_us, dtype=np.float64)
-    return t + offset_us + drift_ppm * 1e-6 * (t - ref_kinect_us)
+    return t + offset_us + ratio_from_ppm(drift_ppm) * (t - ref_kinect_us)
 
 
 def kinect_time_us(t_davis_us, offset_us: float, drift_ppm: float, ref_kinect_us: float = 0.0):
     """DAVIS time -> Kinect device time [us] (float): the inverse of ``davis_time_us``."""
     t = np.asarray(t_davis_us, dtype=np.float64)
-    d = drift_ppm * 1e-6
+    d = float(ratio_from_ppm(drift_ppm))
     return (t - offset_us + d * ref_kinect_us) / (1.0 + d)
 
 
@@ -284,7 +284,7 @@ class ImuTruth:
 
     def omega(self, t_us: np.ndarray) -> np.ndarray:
         """(N, 3) angular velocity [rad/s] in the Kinect IMU frame: still, then waved (a 1 s fade-in)."""
-        t_s = (np.asarray(t_us, np.float64) - self.t_still_until_us) * 1e-6
+        t_s = s_from_us(np.asarray(t_us, np.float64) - self.t_still_until_us)
         w = rig_angular_velocity(t_s, np.random.default_rng(self.seed))
         fade = np.clip(t_s, 0.0, 1.0)
         fade = 0.5 - 0.5 * np.cos(np.pi * fade)
@@ -314,7 +314,7 @@ def imu_samples(truth: ImuTruth, rate_hz: float, clock, rng: np.random.Generator
     ``clock``: device time -> Kinect (physical) time, applied to the sample times.
     """
     t0_dev, t1_dev = clock[1](truth.t_start_us), clock[1](truth.t_end_us)
-    t_dev = np.arange(np.ceil(t0_dev), t1_dev, 1e6 / rate_hz)
+    t_dev = np.arange(np.ceil(t0_dev), t1_dev, US_PER_S / rate_hz)
     t_dev = np.rint(t_dev).astype(np.int64)
     t_phys = clock[0](t_dev)
     gyro = truth.omega(t_phys) @ R_sensor_kinect.T + rng.normal(0, gyro_noise, (t_dev.size, 3))
@@ -358,7 +358,7 @@ def simulate_calibration(out: str | Path, config: CalibrationRecordingConfig, *,
 
     events, views, aps = [], [], []
     t = int(np.rint(to_davis(500_000)))
-    blink_half_us = int(round(1e6 / config.blink_hz / 2))
+    blink_half_us = int(round(US_PER_S / config.blink_hz / 2))
     for v, T in enumerate(poses):
         lit = rend.image(ev_cam, T, lit=True)
         view = {"view": v, "T_event_board": T.tolist()}
@@ -384,7 +384,7 @@ def simulate_calibration(out: str | Path, config: CalibrationRecordingConfig, *,
             d /= np.linalg.norm(d)
             axis = rng_dir.normal(size=3)
             axis /= np.linalg.norm(axis)
-            n_steps = int(round(config.sweep_ms * 1000 / config.render_step_us))
+            n_steps = int(round(int(us_from_s(s_from_ms(config.sweep_ms))) / config.render_step_us))
             t_start = t
             sim.reset(rend.image(ev_cam, sweep_pose(T, -0.5, d, axis, config)), t)
             for k in range(1, n_steps + 1):
@@ -421,7 +421,7 @@ def simulate_calibration(out: str | Path, config: CalibrationRecordingConfig, *,
     # IMUs: still during the views, waved for imu_seconds after them
     R_davis_kinect = matrix_from_rotvec(rad_from_deg(np.array([2.0, -91.0, 1.5])))
     t_still = int(np.rint(to_kinect(t_views_end_davis)))
-    truth_imu = ImuTruth(0, t_still, t_still + int(config.imu_seconds * 1e6), config.seed + 17, R_davis_kinect)
+    truth_imu = ImuTruth(0, t_still, t_still + int(us_from_s(config.imu_seconds)), config.seed + 17, R_davis_kinect)
     ident = (lambda x: np.asarray(x, np.float64), lambda x: np.asarray(x, np.float64))
     k_t, k_gyro, k_acc = imu_samples(truth_imu, KINECT_IMU_RATE_HZ, ident, rng_imu,
                                      gyro_noise=config.gyro_noise_rad_s, acc_noise=config.acc_noise_m_s2,
