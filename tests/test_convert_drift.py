@@ -130,3 +130,37 @@ def test_convert_applies_the_calibrated_drift(calibrated, tmp_path):
         np.testing.assert_array_equal(seq.event_array(), events)  # the events keep their own clock
         assert seq.meta["sync"]["rule"] == "offset and drift"
     assert summary["sync"]["drift_ppm"] == calibrated["drift_ppm"]
+
+
+def test_cli_convert_takes_the_sync_of_calibrate_sync_imu(calibrated, tmp_path, capsys):
+    """``rgbde convert --sync sync.json``: the IMU sync's output replaces the rig file's sync (here: none)."""
+    import argparse
+
+    pytest.importorskip("av")
+    from rgbde.cli import cmd_convert
+    from rgbde.io import load_sequence
+
+    dvs = default_event_camera()
+    events = np.zeros(10, dtype=[("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "i1")])
+    events["t"] = np.arange(10) * 1000 + 2_000_000
+    events["p"] = 1
+    ev = write_events(events, tmp_path / "ev.h5", sensor_size=dvs.size)
+    rig = save_rig_file(tmp_path / "rig.json", event_camera=dvs, T_event_rgb=default_T_event_rgb())
+    sync_json = tmp_path / "sync.json"
+    sync_json.write_text(json.dumps({"method": "imu", "offset_us": 1.0, "rig_sync": calibrated}))
+    parser = argparse.ArgumentParser(prog="rgbde")
+    cmd_convert.register(parser.add_subparsers(dest="command"))
+    base = ["convert", "--kinect", str(MKV), "--events", str(ev), "--rig", str(rig)]
+    args = parser.parse_args(base + ["--sync", str(sync_json), "--out", str(tmp_path / "s.h5"), "--json"])
+    assert args.func(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["sync"]["rule"] == "offset and drift" and summary["sync"]["drift_ppm"] == calibrated["drift_ppm"]
+    with load_sequence(tmp_path / "s.h5") as seq:
+        want = davis_time_us(seq.meta["kinect_device_t_us"][0], OFFSET_US, DRIFT_PPM)
+        assert abs(float(seq.frame_t_us[0]) - float(want)) < TOLERANCE_US
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"rig_sync": {"offset_us": 1, "drift_ppm": "fast"}}))
+    args = parser.parse_args(base + ["--sync", str(bad), "--out", str(tmp_path / "t.h5")])
+    with pytest.raises(InputError, match="drift_ppm") as e:
+        args.func(args)
+    assert str(bad) in str(e.value) and not (tmp_path / "t.h5").exists()

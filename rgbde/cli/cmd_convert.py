@@ -27,6 +27,9 @@ def register(sub) -> None:
                    help="event file: .aedat4 (DV), .h5 (DSEC-style), .txt (RPG 't x y p', seconds) or .npz")
     p.add_argument("--rig", type=Path, metavar="rig.json",
                    help="rig file: event camera, extrinsics, optional depth correction and sync (needed with --kinect)")
+    p.add_argument("--sync", type=Path, metavar="sync.json",
+                   help="clock sync replacing the rig file's: the output of `rgbde calibrate sync --imu` (offset "
+                        "and drift), a rig file, or {offset_us, drift_ppm, ref_device_us}")
     p.add_argument("--poses", type=Path, metavar="POSES.npy",
                    help="ground truth, one per capture: (N, 4, 4) T_rgb_obj [m, OpenCV axes] or the paper's (N, 6)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT",
@@ -54,11 +57,17 @@ def run(args: argparse.Namespace) -> int:
         args.kinect, args.events, args.rig = rec["kinect"], args.events or rec["events"], args.rig or rec["rig"]
     if args.events is None:
         raise InputError("--events", "is needed (an event file), unless --kinect is a recording folder")
-    if args.kinect is None and (args.rig is not None or args.poses is not None):
-        raise InputError("--kinect", "--rig and --poses need --kinect (a sequence is built from a recording)")
+    if args.kinect is None and (args.rig is not None or args.poses is not None or args.sync is not None):
+        raise InputError("--kinect", "--rig, --sync and --poses need --kinect (a sequence is built from a recording)")
     if args.kinect is not None and args.rig is None:
         raise InputError("--rig", "is needed with --kinect: it gives the event camera and T_event_rgb")
-    inputs = {"--kinect": args.kinect, "--events": args.events, "--rig": args.rig, "--poses": args.poses}
+    inputs = {"--kinect": args.kinect, "--events": args.events, "--rig": args.rig, "--poses": args.poses,
+              "--sync": args.sync}
+    rig = args.rig
+    if args.sync is not None:
+        from rgbde.recordings.rig_file import load_rig_file, load_sync_file, with_sync
+
+        rig = with_sync(load_rig_file(args.rig), load_sync_file(args.sync))
     to_folder = args.kinect is not None and args.out.suffix.lower() not in H5_SUFFIXES
     with OutputPlan(inputs=inputs, overwrite=args.overwrite) as plan:
         tmp = plan.folder(args.out) if to_folder else plan.file(args.out)
@@ -66,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
             summary = convert_events(args.events, tmp, overwrite=True,
                                      sensor_size=None if args.sensor_size is None else tuple(args.sensor_size))
         else:
-            summary = convert_recording(args.kinect, args.events, args.rig, tmp, poses=args.poses, overwrite=True,
+            summary = convert_recording(args.kinect, args.events, rig, tmp, poses=args.poses, overwrite=True,
                                         max_frames=args.max_frames, with_aps=not args.no_aps,
                                         log=None if quiet else (lambda line: print(plan.public(line))))
     summary = json.loads(plan.public(json.dumps(summary)))

@@ -238,6 +238,24 @@ def parse_rig(data: dict, *, source: str = "rig") -> RigFile:
     return rig
 
 
+def load_sync_file(path: str | os.PathLike) -> SyncSpec:
+    """The clock sync of a JSON file: ``rgbde calibrate sync --imu``'s output (its ``rig_sync``), a rig file (its
+    ``sync``), or a bare sync object (``{"offset_us": ..., "drift_ppm": ..., "ref_device_us": ...}``)."""
+    path = Path(path)
+    d = load_json_object(path)
+    for key in ("rig_sync", "sync"):
+        if key in d:
+            return parse_sync(d[key], str(path))
+    return parse_sync(d, str(path))
+
+
+def with_sync(rig: RigFile, sync: SyncSpec) -> RigFile:
+    """``rig`` with its sync section replaced by ``sync``."""
+    from dataclasses import replace
+
+    return replace(rig, sync=sync)
+
+
 def load_rig_file(path: str | os.PathLike) -> RigFile:
     """Read a rig JSON file; every problem is an ``InputError`` naming it."""
     path = Path(path)
@@ -276,5 +294,5 @@ def save_rig_file(path: str | os.PathLike, *, overwrite: bool = False, **parts) 
     return path
 
 
-__all__ = ["ResolvedRig", "RigFile", "SyncSpec", "load_rig_file", "parse_rig", "parse_sync", "rig_dict",
-           "save_rig_file"]
+__all__ = ["ResolvedRig", "RigFile", "SyncSpec", "load_rig_file", "load_sync_file", "parse_rig", "parse_sync",
+           "rig_dict", "save_rig_file", "with_sync"]
