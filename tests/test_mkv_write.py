@@ -74,7 +74,7 @@ def layout(path: Path) -> dict:
         tracks.append((uint(fields[0xD7]), uint(fields[0x83]), fields[0x86], fields[0x536E], fields.get(0x63A2),
                        uint(fields.get(0x23E383, b"")), video))
     attachments, attachment_uids = [], set()
-    for _, _, a in one(segment, 0x1941A469):
+    for _, _, a in next((v for k, _, v in segment if k == 0x1941A469), []):  # Attachments, if any
         fields = {k: v for k, _, v in a}
         attachment_uids.add(uint(fields[0x46AE]))
         attachments.append((fields[0x466E], fields[0x4660], fields[0x465C]))
@@ -245,3 +245,32 @@ def test_ir_without_depth_keeps_the_depth_mode_the_sdk_needs(tmp_path):
     assert ("K4A_DEPTH_MODE", "NFOV_UNBINNED", "", None) in tags and ("K4A_IR_MODE", "ACTIVE", "TRACK", "IR") in tags
     ir = next(KinectRecording(out).frames("ir")).image
     np.testing.assert_array_equal(ir, next(KinectRecording(MKV).frames("ir")).image)
+
+
+def test_an_imu_block_of_several_samples_is_laced_one_sample_per_frame(tmp_path):
+    """Three 40-byte samples in one block: fixed-size lacing (the SDK's playback reads frame k as sample k and
+    refuses a frame of 120 bytes); PyAV demuxes three packets timed within the BlockDuration, rgbde's reader the
+    three samples. A block of more samples than one lacing holds is refused, and the writer goes on."""
+    from rgbde.recordings.mkv import _IMU_RAW
+    from rgbde.recordings.mkv_write import MAX_LACED_FRAMES
+
+    raw = np.zeros(3, dtype=_IMU_RAW)
+    raw["acc_t_ns"] = raw["gyro_t_ns"] = [1_000_000, 1_001_000, 1_002_000]
+    raw["gyro"] = np.arange(9).reshape(3, 3)
+    path = tmp_path / "laced.mkv"
+    with K4aMkvWriter(path, [K4aTrack("DEPTH", 4, "b16g", 640, 576, FRAME_PERIOD_NS[30]),
+                             K4aTrack("IMU", 5, mode="ON")]) as out:
+        out.write("DEPTH", 900, b"\0" * 8)
+        out.write("IMU", 1000, raw.tobytes(), 3000)
+        with pytest.raises(InputError, match=f"laced.mkv.*{MAX_LACED_FRAMES + 1} samples"):
+            out.write("IMU", 2000, np.zeros(MAX_LACED_FRAMES + 1, dtype=_IMU_RAW).tobytes(), 1000)
+        out.write("IMU", 1500, raw[:1].tobytes(), 1000)
+    ((_, blocks),) = layout(path)["clusters"]
+    assert [(t, flags, data, d) for kind, _, t, flags, data, d in blocks if kind == 0xA0] == [
+        (1000, 0x04, b"\x02" + raw.tobytes(), 3000), (1500, 0x00, raw[:1].tobytes(), 1000)]  # 0x02: 3 frames
+    with av.open(str(path)) as c:
+        assert [(p.pts, p.size) for p in c.demux(c.streams[1]) if p.size] == [(1000, 40), (2000, 40), (3000, 40),
+                                                                             (1500, 40)]
+    got = KinectRecording(path).imu()
+    assert got["gyro_t_us"].tolist() == [1000, 1001, 1002, 1000]
+    np.testing.assert_array_equal(got["gyro"][:3], raw["gyro"])

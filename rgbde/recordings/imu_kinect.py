@@ -1,4 +1,4 @@
-"""The Azure Kinect IMU (the ``IMU`` track of a k4arecorder ``.mkv``) as ``ImuSamples``; and a small Kinect-like writer.
+"""The Azure Kinect IMU (the ``IMU`` track of a k4arecorder ``.mkv``) as ``ImuSamples``; Kinect recordings from arrays.
 
 Reading goes through ``rgbde.recordings.mkv.KinectRecording.imu`` (PyAV demuxes
 the track; each block holds 40-byte samples: accelerometer time [ns], acc
@@ -7,15 +7,15 @@ format. Here the samples become the container the IMU sync uses
 (``rgbde.calib.imu_sync.ImuSamples``): the **gyroscope** timestamps on the
 Kinect **device clock** [us], angular velocity [rad/s], acceleration [m/s^2].
 
-``write_kinect_mkv`` writes what ``simulate calibration`` needs and FFmpeg cannot
-mux (the IMU track's codec ``S_K4A/IMU``): a Matroska file with a COLOR track
-(MJPEG) and an IMU track, microsecond timestamps, as k4arecorder lays them out.
+``write_kinect_mkv`` writes what ``simulate calibration`` needs: a COLOR track
+(MJPG) and an IMU track from arrays, through rgbde's one Matroska writer
+(``rgbde.recordings.mkv_write.K4aMkvWriter``), so the file is laid out as
+libk4arecord lays out its recordings and the SDK's playback opens it.
 """
 
 from __future__ import annotations
 
 import os
-import struct
 from pathlib import Path
 
 import numpy as np
@@ -43,88 +43,92 @@ def read_kinect_imu(path: str | os.PathLike):
 # --------------------------------------------------------------------------- writing
 
 
-def _ebml_id(i: int) -> bytes:
-    return i.to_bytes((i.bit_length() + 7) // 8, "big")
+def _ns_from_us(t_us) -> np.ndarray:
+    """Integer microseconds -> integer nanoseconds (int64): the Kinect's IMU samples and K4A_START_OFFSET_NS.
+
+    The inverse of ``rgbde.geometry.conventions.us_from_ns``, which has no ``ns_from_us`` yet; this belongs there.
+    """
+    return np.asarray(t_us, dtype=np.int64) * 1000
 
 
-def _size(n: int) -> bytes:
-    """The shortest EBML size field for ``n`` (all-ones values are reserved for "unknown")."""
-    k = 1
-    while n >= (1 << (7 * k)) - 1:
-        k += 1
-    return (n | (1 << (7 * k))).to_bytes(k, "big")
-
-
-def _el(i: int, payload: bytes) -> bytes:
-    return _ebml_id(i) + _size(len(payload)) + payload
-
-
-def _uint(i: int, v: int) -> bytes:
-    return _el(i, int(v).to_bytes(max(1, (int(v).bit_length() + 7) // 8), "big"))
-
-
-def _str(i: int, s: str) -> bytes:
-    return _el(i, s.encode("utf-8"))
-
-
-def _simple_tag(name: str, value: str) -> bytes:
-    return _el(0x67C8, _str(0x45A3, name) + _str(0x4487, value))
-
-
-IMU_RAW = np.dtype([("acc_t_ns", "<u8"), ("acc", "<f4", (3,)), ("gyro_t_ns", "<u8"), ("gyro", "<f4", (3,))])
+def _check_imu(path: Path, imu_t_us, gyro_rad_s, acc_m_s2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.asarray(imu_t_us)
+    gyro, acc = np.asarray(gyro_rad_s, np.float64), np.asarray(acc_m_s2, np.float64)
+    if t.ndim != 1 or gyro.shape != (t.size, 3) or acc.shape != (t.size, 3):
+        raise InputError(path, f"IMU samples need imu_t_us (N,), gyro (N, 3) and acc (N, 3); got {t.shape}, "
+                               f"{gyro.shape}, {acc.shape}")
+    if t.size and (t.dtype.kind not in "iu" or np.any(np.diff(t) < 0)):
+        raise InputError(path, "IMU sample times must be integer microseconds in non-decreasing order")
+    return t.astype(np.int64), gyro, acc
 
 
 def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndarray, gyro_rad_s: np.ndarray,
                      acc_m_s2: np.ndarray, start_offset_us: int = 0, imu_block: int = 8) -> Path:
-    """A Kinect-like ``.mkv``: COLOR (``frames``: [(device t_us, (H, W, 3) uint8 RGB)], MJPEG) and IMU tracks.
+    """A Kinect recording ``.mkv`` with COLOR and IMU tracks, as libk4arecord writes one; returns ``path``.
 
-    IMU samples (``imu_t_us`` (N,) device times, gyro (N, 3) rad/s, acc (N, 3) m/s^2)
-    go in blocks of ``imu_block``, each at its first sample's time. Block times are
-    file times (device time - ``start_offset_us``, tag ``K4A_START_OFFSET_NS``).
+    Args:
+        frames: [(device t_us, (H, W, 3) uint8 RGB)], one size; written as MJPG (JPEG quality 95) at those
+            times, in a track whose frame period is 30 fps (the SDK's playback needs one of 5, 15 or 30 fps,
+            and takes the frames' times as they are).
+        imu_t_us: (N,) integer device times [us] of the IMU samples, non-decreasing (accelerometer and
+            gyroscope at the same time).
+        gyro_rad_s: (N, 3) angular velocity [rad/s]; acc_m_s2: (N, 3) acceleration [m/s^2] (stored as float32).
+        start_offset_us: the device time of the file's start (tag ``K4A_START_OFFSET_NS``); block times are
+            device times minus it and must not be negative.
+        imu_block: samples per IMU block (laced, at most ``MAX_LACED_FRAMES``), each block at its first
+            sample's time, lasting until the next block's.
+
+    The file is written atomically (a temporary sibling renamed at the end). Bad input is an ``InputError``
+    naming ``path``.
     """
     import cv2
+
+    from rgbde import __version__
+    from rgbde.io.atomic import atomic_write_path
+    from rgbde.recordings.mkv import _IMU_RAW
+    from rgbde.recordings.mkv_write import FRAME_PERIOD_NS, MAX_LACED_FRAMES, K4aMkvWriter, K4aTrack, new_uid
 
     path = Path(path)
     if not frames:
         raise InputError(path, "a Kinect recording needs at least one colour frame")
-    h, w = frames[0][1].shape[:2]
-    info = _uint(0x2AD7B1, 1000) + _str(0x4D80, "rgbde") + _str(0x5741, "rgbde simulate calibration")
-    colour = _el(0xAE, _uint(0xD7, 1) + _uint(0x73C5, 1001) + _uint(0x83, 1) + _str(0x86, "V_MJPEG")
-                 + _str(0x536E, "COLOR") + _uint(0x9C, 0) + _el(0xE0, _uint(0xB0, w) + _uint(0xBA, h)))
-    imu = _el(0xAE, _uint(0xD7, 2) + _uint(0x73C5, 1002) + _uint(0x83, 0x11) + _str(0x86, "S_K4A/IMU")
-              + _str(0x536E, "IMU") + _uint(0x9C, 0))
-    tracks = _el(0x1654AE6B, colour + imu)
-    tags = _el(0x1254C367,
-               _el(0x7373, _el(0x63C0, b"") + _simple_tag("K4A_START_OFFSET_NS", str(int(start_offset_us) * 1000)))
-               + _el(0x7373, _el(0x63C0, _uint(0x63C5, 1001)) + _simple_tag("K4A_COLOR_MODE", f"MJPG_{h}P"))
-               + _el(0x7373, _el(0x63C0, _uint(0x63C5, 1002)) + _simple_tag("K4A_IMU_MODE", "ON")))
-    blocks = []  # (file t_us, track, payload)
+    shape = np.shape(frames[0][1])
+    if len(shape) != 3 or shape[2] != 3 or any(np.shape(img) != shape or np.asarray(img).dtype != np.uint8
+                                               for _, img in frames):
+        raise InputError(path, f"colour frames must all be (H, W, 3) uint8 RGB of one size; the first is {shape}")
+    if not 1 <= int(imu_block) <= MAX_LACED_FRAMES:
+        raise InputError(path, f"imu_block is {imu_block}; an IMU block holds 1 to {MAX_LACED_FRAMES} samples")
+    imu_t_us, gyro_rad_s, acc_m_s2 = _check_imu(path, imu_t_us, gyro_rad_s, acc_m_s2)
+    start = int(start_offset_us)
+    h, w = shape[:2]
+
+    blocks = []  # (file t_us, 0 colour / 1 IMU, data, duration_us)
     for t, img in frames:
-        ok, jpg = cv2.imencode(".jpg", np.ascontiguousarray(img[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 95])
+        ok, jpg = cv2.imencode(".jpg", np.ascontiguousarray(np.asarray(img)[..., ::-1]),
+                               [cv2.IMWRITE_JPEG_QUALITY, 95])
         if not ok:
             raise InputError(path, "cannot encode a colour frame as JPEG")
-        blocks.append((int(t) - start_offset_us, 1, jpg.tobytes()))
-    imu_t_us = np.asarray(imu_t_us, np.int64)
-    raw = np.zeros(imu_t_us.size, dtype=IMU_RAW)
-    raw["acc_t_ns"] = raw["gyro_t_ns"] = imu_t_us * 1000
+        blocks.append((int(t) - start, 0, jpg.tobytes(), None))
+    raw = np.zeros(imu_t_us.size, dtype=_IMU_RAW)
+    raw["acc_t_ns"] = raw["gyro_t_ns"] = _ns_from_us(imu_t_us)
     raw["acc"], raw["gyro"] = acc_m_s2, gyro_rad_s
-    for k in range(0, raw.size, imu_block):
-        blocks.append((int(imu_t_us[k]) - start_offset_us, 2, raw[k:k + imu_block].tobytes()))
+    period_us = int(np.median(np.diff(imu_t_us))) if raw.size > 1 else 0
+    for i in range(0, raw.size, int(imu_block)):
+        j = min(i + int(imu_block), raw.size)
+        # a block lasts until the next one starts; the last, its samples' span and one more period
+        duration = int(imu_t_us[j] - imu_t_us[i]) if j < raw.size else int(imu_t_us[j - 1] - imu_t_us[i]) + period_us
+        blocks.append((int(imu_t_us[i]) - start, 1, raw[i:j].tobytes(), duration))
+    if min(b[0] for b in blocks) < 0:
+        raise InputError(path, f"a frame or IMU sample comes before the file's start ({start} us device time)")
     blocks.sort(key=lambda b: (b[0], b[1]))
-    clusters, i = [], 0
-    while i < len(blocks):
-        t0 = blocks[i][0]
-        body = _uint(0xE7, t0)
-        while i < len(blocks) and blocks[i][0] - t0 < 30_000:  # relative block times are int16 [us]
-            t, track, payload = blocks[i]
-            body += _el(0xA3, bytes([0x80 | track]) + struct.pack(">h", t - t0) + b"\x80" + payload)
-            i += 1
-        clusters.append(_el(0x1F43B675, body))
-    segment = _el(0x1549A966, info) + tracks + tags + b"".join(clusters)
-    header = _el(0x1A45DFA3, _uint(0x4286, 1) + _uint(0x42F7, 1) + _uint(0x42F2, 4) + _uint(0x42F3, 8)
-                 + _str(0x4282, "matroska") + _uint(0x4287, 4) + _uint(0x4285, 2))
-    with open(path, "wb") as f:
-        f.write(header + _el(0x18538067, segment))
+
+    colour_uid = new_uid()
+    tracks = [K4aTrack("COLOR", colour_uid, "MJPG", w, h, FRAME_PERIOD_NS[30], f"MJPG_{h}P"),
+              K4aTrack("IMU", new_uid({colour_uid}), mode="ON")]
+    with atomic_write_path(path) as tmp, K4aMkvWriter(
+            tmp, tracks, tags=[("K4A_START_OFFSET_NS", str(int(_ns_from_us(start))))],
+            title="rgbde simulate calibration", writing_app=f"rgbde-{__version__}") as out:
+        for t, kind, data, duration in blocks:
+            out.write("IMU" if kind else "COLOR", t, data, duration)
     return path
 
 

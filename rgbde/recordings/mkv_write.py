@@ -36,7 +36,11 @@ compares the two element by element):
   attachment's, the others the whole file), Clusters (a Timestamp, a
   SimpleBlock per video frame, a BlockGroup with BlockDuration per IMU block,
   a CRC-32 as libmatroska writes it), Cues (one CuePoint per cluster with a
-  video frame).
+  video frame). An IMU block of several samples is laced as libmatroska laces
+  frames of one size (fixed-size lacing, one 40-byte sample per frame): the
+  SDK's playback reads sample k of a block as the block's frame k and refuses
+  a frame of another size; FFmpeg splits the frames into packets, timed within
+  the block's BlockDuration.
 
 A file that is never closed (the process killed) is still readable up to its
 last finished cluster: the Segment is written with the "unknown" size, the
@@ -61,6 +65,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rgbde.errors import InputError
+from rgbde.recordings.mkv import IMU_SAMPLE_BYTES
 
 # --------------------------------------------------------------------------- EBML
 
@@ -83,6 +88,10 @@ CRC32, VOID = 0xBF, 0xEC
 TRACK_TYPE_VIDEO, TRACK_TYPE_SUBTITLE = 1, 0x11
 #: An 8-byte EBML size whose value bits are all set: "unknown" (a segment still being written).
 UNKNOWN_SIZE_8 = b"\x01\xff\xff\xff\xff\xff\xff\xff"
+#: Block flags: no lacing; fixed-size lacing (the frame count - 1 follows the flags, then the frames).
+_NO_LACING, _FIXED_LACING = 0x00, 0x04
+#: Frames one laced block can hold (its count is one byte).
+MAX_LACED_FRAMES = 256
 #: Block times are signed 16-bit offsets from their cluster's timestamp [us].
 MAX_BLOCK_OFFSET_US = 32_767
 #: TimestampScale [ns per tick]: ticks of 1 us, as libk4arecord writes them.
@@ -307,13 +316,18 @@ class K4aMkvWriter:
     # ------------------------------------------------------------------ blocks
 
     def write(self, track: str, file_t_us: int, data: bytes, duration_us: int | None = None) -> None:
-        """One frame (a video track) or one block of IMU samples at ``file_t_us`` [us] from the file's start."""
+        """One frame (a video track) or one block of IMU samples at ``file_t_us`` [us] from the file's start.
+
+        IMU ``data``: 40-byte samples (``rgbde.recordings.mkv``'s layout); several are laced, one per frame, at most
+        ``MAX_LACED_FRAMES``. ``duration_us``: the IMU block's BlockDuration (FFmpeg times the laced samples by it).
+        """
         if track not in self._number:
             raise InputError(self.path, f"has no {track} track (tracks: {', '.join(self._number)})")
         t = int(file_t_us)
         if t < 0 or t < self._last_t[track]:
             raise InputError(self.path, f"{track} block at {t} us after one at {self._last_t[track]} us: block "
                                         "times must be non-negative and in order")
+        flags_and_frames = self._imu_lacing(t, bytes(data)) if track == "IMU" else b"\x80" + bytes(data)  # a keyframe
         self._last_t[track] = t
         if self._cluster_t is None or not 0 <= t - self._cluster_t <= MAX_BLOCK_OFFSET_US:
             self._flush_cluster()
@@ -322,16 +336,26 @@ class K4aMkvWriter:
         number = self._number[track]
         block = ebml_size(number) + struct.pack(">h", t - self._cluster_t)
         if track == "IMU":  # libk4arecord puts IMU samples in a BlockGroup, with their duration
-            group = [element(BLOCK, block + b"\x00" + bytes(data))]
+            group = [element(BLOCK, block + flags_and_frames)]
             if duration_us is not None:
                 group.append(uint_element(BLOCK_DURATION, int(duration_us)))
             self._cluster.append(master(BLOCK_GROUP, *group))
         else:
-            self._cluster.append(element(SIMPLE_BLOCK, block + b"\x80" + bytes(data)))  # a keyframe
+            self._cluster.append(element(SIMPLE_BLOCK, block + flags_and_frames))
             if self._cluster_cue is None:
                 self._cluster_cue = (t, number)
         self._max_t = t if self._max_t is None else max(self._max_t, t)
         self.num_blocks += 1
+
+    def _imu_lacing(self, t: int, data: bytes) -> bytes:
+        """The flags and frames of an IMU block: one sample (or bytes not made of samples) unlaced, several laced."""
+        n = len(data) // IMU_SAMPLE_BYTES
+        if n <= 1 or len(data) % IMU_SAMPLE_BYTES:
+            return bytes([_NO_LACING]) + data
+        if n > MAX_LACED_FRAMES:
+            raise InputError(self.path, f"IMU block at {t} us holds {n} samples; one block laces at most "
+                                        f"{MAX_LACED_FRAMES}")
+        return bytes([_FIXED_LACING, n - 1]) + data
 
     def _flush_cluster(self) -> None:
         if len(self._cluster) <= 1:
@@ -438,5 +462,5 @@ def k4a_blocks(rec, tracks: tuple[str, ...] = ("COLOR", "DEPTH", "IR", "IMU")):
         yield track.name.upper(), _us(packet.pts, track.time_base), bytes(packet), duration_us
 
 
-__all__ = ["FRAME_PERIOD_NS", "K4aAttachment", "K4aMkvWriter", "K4aTrack", "bitmap_info_header", "k4a_blocks", "k4a_layout_of",
-           "new_uid"]
+__all__ = ["FRAME_PERIOD_NS", "MAX_LACED_FRAMES", "K4aAttachment", "K4aMkvWriter", "K4aTrack", "bitmap_info_header",
+           "k4a_blocks", "k4a_layout_of", "new_uid"]
