@@ -76,6 +76,11 @@ def us_from_ns(t_ns):
     return np.asarray(t_ns, dtype=np.int64) // 1000
 
 
+def ns_from_us(t_us):
+    """Integer microseconds -> integer nanoseconds (int64; exact): the Kinect's IMU times, K4A_START_OFFSET_NS."""
+    return np.asarray(t_us, dtype=np.int64) * 1000
+
+
 def s_from_us(t_us):
     """Integer microseconds -> seconds (float64)."""
     return np.asarray(t_us, dtype=np.float64) / US_PER_S

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.errors import InputError
+from rgbde.geometry.conventions import ns_from_us
 
 
 def read_kinect_imu(path: str | os.PathLike):
@@ -41,14 +42,6 @@ def read_kinect_imu(path: str | os.PathLike):
 
 
 # --------------------------------------------------------------------------- writing
-
-
-def _ns_from_us(t_us) -> np.ndarray:
-    """Integer microseconds -> integer nanoseconds (int64): the Kinect's IMU samples and K4A_START_OFFSET_NS.
-
-    The inverse of ``rgbde.geometry.conventions.us_from_ns``, which has no ``ns_from_us`` yet; this belongs there.
-    """
-    return np.asarray(t_us, dtype=np.int64) * 1000
 
 
 def _check_imu(path: Path, imu_t_us, gyro_rad_s, acc_m_s2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,7 +102,7 @@ def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndar
             raise InputError(path, "cannot encode a colour frame as JPEG")
         blocks.append((int(t) - start, 0, jpg.tobytes(), None))
     raw = np.zeros(imu_t_us.size, dtype=_IMU_RAW)
-    raw["acc_t_ns"] = raw["gyro_t_ns"] = _ns_from_us(imu_t_us)
+    raw["acc_t_ns"] = raw["gyro_t_ns"] = ns_from_us(imu_t_us)
     raw["acc"], raw["gyro"] = acc_m_s2, gyro_rad_s
     period_us = int(np.median(np.diff(imu_t_us))) if raw.size > 1 else 0
     for i in range(0, raw.size, int(imu_block)):
@@ -125,7 +118,7 @@ def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndar
     tracks = [K4aTrack("COLOR", colour_uid, "MJPG", w, h, FRAME_PERIOD_NS[30], f"MJPG_{h}P"),
               K4aTrack("IMU", new_uid({colour_uid}), mode="ON")]
     with atomic_write_path(path) as tmp, K4aMkvWriter(
-            tmp, tracks, tags=[("K4A_START_OFFSET_NS", str(int(_ns_from_us(start))))],
+            tmp, tracks, tags=[("K4A_START_OFFSET_NS", str(int(ns_from_us(start))))],
             title="rgbde simulate calibration", writing_app=f"rgbde-{__version__}") as out:
         for t, kind, data, duration in blocks:
             out.write("IMU" if kind else "COLOR", t, data, duration)
