@@ -1,14 +1,22 @@
-"""Calibration targets: chessboards and ChArUco boards, their corners' object points.
+"""Calibration targets: chessboards, ChArUco boards and circle grids, their points' object points.
 
 - ``Chessboard(cols, rows, square_m)``: ``cols x rows`` *inner* corners, as
   OpenCV's ``patternSize`` (a board of 7 x 5 squares has 6 x 4 inner corners);
   the paper's board of 9 x 14 squares of 54 mm is ``Chessboard(13, 8, 0.054)``.
 - ``CharucoBoard(squares_x, squares_y, square_m, marker_m, dictionary)``:
   OpenCV's aruco ChArUco board; a partly visible board still gives corners.
+- ``CircleGrid(cols, rows, spacing_m, asymmetric=False)``: dark circles on a light
+  ground, found by ``cv2.findCirclesGrid``; ``cols x rows`` is OpenCV's
+  ``patternSize`` (circles per row, rows). Symmetric: centre ``(i s, j s)``.
+  Asymmetric (``CALIB_CB_ASYMMETRIC_GRID``), as OpenCV's calibration sample lays it
+  out: row ``j`` holds the centres ``((2 i + j % 2) s, j s)``, so rows are ``s``
+  apart, circles in a row ``2 s`` apart and nearest neighbours ``sqrt(2) s``
+  (OpenCV's 4x11 pattern is ``CircleGrid(4, 11, s, asymmetric=True)``).
 
 Convention: board frame x along the board's columns, y along its rows, z into
 the board (so a board facing the camera has z pointing away from it), origin
-at the first inner corner; object points in metres.
+at the first inner corner (circle grids: the first circle's centre); object
+points in metres.
 """
 
 from __future__ import annotations
@@ -31,8 +39,29 @@ _ARUCO_DICTS = (
 )
 
 
+class _PointGrid:
+    """What a ``cols x rows`` grid of points (chessboard corners, circle centres) has, whatever they are."""
+
+    cols: int
+    rows: int
+
+    @property
+    def n_corners(self) -> int:
+        """Number of points (corners; circles of a circle grid, which calibration treats alike)."""
+        return self.cols * self.rows
+
+    @property
+    def pattern_size(self) -> tuple[int, int]:
+        """OpenCV's ``patternSize``: (points per row, rows)."""
+        return (self.cols, self.rows)
+
+    def rotated_ids(self) -> np.ndarray:
+        """Point ids after a 180 deg turn of the board (the ambiguity of symmetric boards)."""
+        return np.arange(self.n_corners)[::-1].copy()
+
+
 @dataclass(frozen=True)
-class Chessboard:
+class Chessboard(_PointGrid):
     """A chessboard: ``cols x rows`` inner corners, squares of ``square_m`` metres.
 
     Example:
@@ -55,15 +84,6 @@ class Chessboard:
         object.__setattr__(self, "square_m", float(self.square_m))
 
     @property
-    def n_corners(self) -> int:
-        return self.cols * self.rows
-
-    @property
-    def pattern_size(self) -> tuple[int, int]:
-        """OpenCV's ``patternSize``: (inner corners per row, per column)."""
-        return (self.cols, self.rows)
-
-    @property
     def symmetric(self) -> bool:
         """True when a 180 deg turn of the board gives the same grid (both counts even
         or both odd): the corner order is then ambiguous between two cameras."""
@@ -76,10 +96,6 @@ class Chessboard:
         pts[:, 0] = ii.ravel() * self.square_m
         pts[:, 1] = jj.ravel() * self.square_m
         return pts
-
-    def rotated_ids(self) -> np.ndarray:
-        """Corner ids after a 180 deg turn of the board (the ambiguity of symmetric boards)."""
-        return np.arange(self.n_corners)[::-1].copy()
 
     def describe(self) -> str:
         return f"chessboard {self.cols}x{self.rows} inner corners, {mm_from_m(self.square_m):g} mm squares"
@@ -139,17 +155,107 @@ class CharucoBoard:
                 "square_m": self.square_m, "marker_m": self.marker_m, "dictionary": self.dictionary}
 
 
-Target = Chessboard | CharucoBoard
+#: The values of ``--target`` and the board ``type`` of a rig config, besides ``charuco``.
+TARGET_KINDS = ("chessboard", "circles", "acircles")
+
+
+@dataclass(frozen=True)
+class CircleGrid(_PointGrid):
+    """A grid of dark circles: ``cols x rows`` circles (OpenCV's ``patternSize``), centres ``spacing_m`` apart.
+
+    ``asymmetric``: OpenCV's asymmetric grid (see the module docstring: rows ``s``
+    apart, every other row shifted by ``s``, circles ``2 s`` apart in a row).
+    ``radius_m``: the circles' radius (what the simulator draws; detection does not
+    need it); default a quarter of the nearest-neighbour distance.
+
+    Example:
+        >>> grid = CircleGrid(4, 11, 0.02, asymmetric=True)
+        >>> grid.object_points()[:5, :2].round(3).tolist()
+        [[0.0, 0.0], [0.04, 0.0], [0.08, 0.0], [0.12, 0.0], [0.02, 0.02]]
+    """
+
+    cols: int
+    rows: int
+    square_m: float
+    asymmetric: bool = False
+    radius_m: float | None = None
+
+    def __post_init__(self):
+        if int(self.cols) < 2 or int(self.rows) < 2 or int(self.cols) * int(self.rows) < 6:
+            raise InputError("board", f"a circle grid needs at least 2x2 circles and 6 in all, got {self.cols}x{self.rows}")
+        if not float(self.square_m) > 0:
+            raise InputError("square", f"circle spacing must be positive [m], got {self.square_m}")
+        object.__setattr__(self, "cols", int(self.cols))
+        object.__setattr__(self, "rows", int(self.rows))
+        object.__setattr__(self, "square_m", float(self.square_m))
+        object.__setattr__(self, "asymmetric", bool(self.asymmetric))
+        r = 0.25 * self.nearest_m if self.radius_m is None else float(self.radius_m)
+        if not 0 < r < 0.5 * self.nearest_m:
+            raise InputError("radius", f"circle radius must be in (0, {0.5 * self.nearest_m:g}) m "
+                                       f"(half the nearest centre distance), got {r}")
+        object.__setattr__(self, "radius_m", r)
+
+    @property
+    def kind(self) -> str:
+        """``"acircles"`` or ``"circles"``: the ``--target`` value of this grid."""
+        return "acircles" if self.asymmetric else "circles"
+
+    @property
+    def nearest_m(self) -> float:
+        """The distance between neighbouring centres [m]: ``s``, or ``sqrt(2) s`` for the asymmetric grid."""
+        return float(np.sqrt(2.0) * self.square_m) if self.asymmetric else self.square_m
+
+    @property
+    def symmetric(self) -> bool:
+        """True when a 180 deg turn gives the same grid (symmetric grids; asymmetric ones with an even row count)."""
+        return (not self.asymmetric) or self.rows % 2 == 0
+
+    def object_points(self) -> np.ndarray:
+        """(cols * rows, 3) circle centres in the board frame [m], row by row as ``cv2.findCirclesGrid`` orders them."""
+        j, i = np.divmod(np.arange(self.n_corners), self.cols)
+        pts = np.zeros((self.n_corners, 3))
+        pts[:, 0] = ((2 * i + j % 2) if self.asymmetric else i) * self.square_m
+        pts[:, 1] = j * self.square_m
+        return pts
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x0, y0, x1, y1) [m] of the printed area: the centres' box grown by one nearest distance."""
+        pts = self.object_points()
+        m = self.nearest_m
+        return (-m, -m, float(pts[:, 0].max()) + m, float(pts[:, 1].max()) + m)
+
+    def describe(self) -> str:
+        what = "asymmetric circle grid" if self.asymmetric else "circle grid"
+        return (f"{what} {self.cols}x{self.rows} circles, {mm_from_m(self.square_m):g} mm spacing, "
+                f"{mm_from_m(self.radius_m):g} mm radius")
+
+    def to_dict(self) -> dict:
+        return {"type": self.kind, "cols": self.cols, "rows": self.rows, "square_m": self.square_m,
+                "radius_m": self.radius_m}
+
+
+Target = Chessboard | CharucoBoard | CircleGrid
 
 
 def parse_board(text: str, square_m: float, *, marker_m: float | None = None,
-                dictionary: str = "DICT_4X4_50") -> Target:
+                dictionary: str = "DICT_4X4_50", kind: str = "chessboard") -> Target:
     """``"6x4"`` -> ``Chessboard(6, 4, square_m)`` (inner corners); with ``marker_m``
-    -> ``CharucoBoard`` of ``6x4`` *squares*."""
+    -> ``CharucoBoard`` of ``6x4`` *squares*; ``kind="circles"`` or ``"acircles"``
+    -> ``CircleGrid`` of ``6x4`` circles, centres ``square_m`` apart (``--target``)."""
+    if kind not in TARGET_KINDS:
+        raise InputError("--target", f"must be one of {', '.join(TARGET_KINDS)}, got {kind!r}")
     m = re.fullmatch(r"\s*(\d+)\s*[xX*,]\s*(\d+)\s*", str(text))
     if not m:
-        raise InputError("--board", f"expected COLSxROWS (e.g. 6x4 inner corners), got {text!r}")
+        what = "inner corners" if kind == "chessboard" else "circles per row x rows"
+        raise InputError("--board", f"expected COLSxROWS (e.g. 6x4 {what}), got {text!r}")
     a, b = int(m.group(1)), int(m.group(2))
+    if kind != "chessboard":
+        if marker_m is not None:
+            raise InputError("--marker", f"ChArUco markers go with --target chessboard, not {kind}")
+        try:
+            return CircleGrid(a, b, square_m, asymmetric=kind == "acircles")
+        except InputError as exc:
+            raise InputError("--board", exc.problem) from None
     if marker_m is None:
         return Chessboard(a, b, square_m)
     return CharucoBoard(a, b, square_m, marker_m, dictionary)
@@ -164,16 +270,22 @@ def target_from_dict(d: dict, *, where: str = "board") -> Target:
         if kind == "charuco":
             return CharucoBoard(int(d["squares_x"]), int(d["squares_y"]), float(d["square_m"]),
                                 float(d["marker_m"]), str(d.get("dictionary", "DICT_4X4_50")))
+        if kind in ("circles", "acircles"):
+            radius = d.get("radius_m")
+            return CircleGrid(int(d["cols"]), int(d["rows"]), float(d["square_m"]), asymmetric=kind == "acircles",
+                              radius_m=None if radius is None else float(radius))
     except KeyError as exc:
         raise InputError(where, f"board description lacks key {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:
         raise InputError(where, f"bad board description: {exc}") from None
-    raise InputError(where, f"unknown board type {kind!r}; expected 'chessboard' or 'charuco'")
+    raise InputError(where, f"unknown board type {kind!r}; expected 'chessboard', 'charuco', 'circles' or 'acircles'")
 
 
 __all__ = [
+    "TARGET_KINDS",
     "CharucoBoard",
     "Chessboard",
+    "CircleGrid",
     "Target",
     "parse_board",
     "target_from_dict",

@@ -1,10 +1,15 @@
-"""Sub-pixel corner refinement: OpenCV's ``cornerSubPix``, then a saddle-point fit.
+"""Sub-pixel refinement: chessboard corners (``cornerSubPix``, then a saddle-point fit) and circle centres.
 
 The saddle-point fit is a weighted quadratic fitted to the lightly smoothed
 intensities around each X-junction; the saddle of the quadratic is the corner.
 On the BoofCV sets it lowers the held-out reprojection error of plain
 ``cornerSubPix`` by 8-15%. Pixel (0, 0) is the centre of the top-left pixel
 (OpenCV's and ours, see ``docs/conventions.md``).
+
+Circle centres (``refine_circle_centres``) are the darkness-weighted centroids
+of the blobs against a background plane fitted around each; a blob detector's
+centre (the mean of its contours' centres over thresholds) is off by up to a few
+tenths of a pixel on a small, noisy blob.
 """
 
 from __future__ import annotations
@@ -99,9 +104,72 @@ def saddle_refine(gray: np.ndarray, corners: np.ndarray, *, half: int = 3, sigma
     return pts
 
 
+def refine_circle_centres(gray: np.ndarray, centres: np.ndarray, diameters_px: np.ndarray, *,
+                          iterations: int = 4) -> np.ndarray:
+    """Sub-pixel centres (N, 2) [px] of dark circles (blobs) on a light ground; returns a new array.
+
+    Args:
+        gray: (H, W) image.
+        centres: (N, 2) first centres [px] (e.g. a blob detector's).
+        diameters_px: (N,) blob diameters [px] (the detector's ``KeyPoint.size``).
+
+    Per blob, a plane ``a + b x + c y`` is fitted to a 2.5 px ring around a disc
+    (the light ground, shaded or not; ring pixels darker than halfway between the
+    ground's median and the blob are left out: a tilted circle's long axis or a
+    neighbour reaching into the ring), and the centre is the centroid of
+    ``max(0, plane - I)`` over the disc: the blob's area centroid, its blurred,
+    partly covered edge pixels weighted by how dark they are. The disc reaches past
+    the blob (0.625 of its diameter plus 1.5 px: blur and the detector's size
+    error) but stops 1 px short of where the nearest neighbour's blob begins; it
+    follows the centroid for ``iterations`` rounds. Under perspective this is the
+    centre of the imaged ellipse, which is not the image of the circle's centre
+    (``docs/calibration.md`` gives the size of that bias).
+    """
+    img = np.asarray(gray, dtype=np.float64)
+    h, w = img.shape[:2]
+    pts = np.asarray(centres, dtype=np.float64).reshape(-1, 2).copy()
+    diam = np.asarray(diameters_px, dtype=np.float64).ravel()
+    if len(pts) == 0:
+        return pts
+    near = nearest_spacing(pts) if len(pts) > 1 else np.full(len(pts), np.inf)
+    for k in range(len(pts)):
+        r_in = max(1.5, min(0.625 * diam[k] + 1.5, near[k] - 0.5 * diam[k] - 1.0))
+        r_out = r_in + 2.5
+        c = pts[k].copy()
+        for _ in range(iterations):
+            x0, x1 = int(max(0, np.floor(c[0] - r_out))), int(min(w - 1, np.ceil(c[0] + r_out)))
+            y0, y1 = int(max(0, np.floor(c[1] - r_out))), int(min(h - 1, np.ceil(c[1] + r_out)))
+            yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1].astype(np.float64)
+            d = np.hypot(xx - c[0], yy - c[1])
+            patch = img[y0:y1 + 1, x0:x1 + 1]
+            ring = (d > r_in) & (d <= r_out)
+            disc = d <= r_in
+            if ring.sum() < 6 or disc.sum() < 3:
+                break
+            level = np.median(patch[ring])
+            ring &= patch >= 0.5 * (level + patch[disc].min())
+            if ring.sum() < 6:
+                break
+            A = np.stack([np.ones(ring.sum()), xx[ring] - c[0], yy[ring] - c[1]], axis=1)
+            coef = np.linalg.lstsq(A, patch[ring], rcond=None)[0]
+            ground = coef[0] + coef[1] * (xx[disc] - c[0]) + coef[2] * (yy[disc] - c[1])
+            wgt = np.maximum(ground - patch[disc], 0.0)
+            if wgt.sum() <= 0:
+                break
+            new = np.array([(wgt * xx[disc]).sum(), (wgt * yy[disc]).sum()]) / wgt.sum()
+            step = float(np.hypot(*(new - c)))
+            c = new
+            if step < 1e-3:
+                break
+        if np.hypot(*(c - pts[k])) <= 0.5 * max(diam[k], 2.0):  # a centroid that ran off keeps the detector's value
+            pts[k] = c
+    return pts
+
+
 __all__ = [
     "as_points",
     "nearest_spacing",
+    "refine_circle_centres",
     "refine_corners",
     "saddle_refine",
 ]

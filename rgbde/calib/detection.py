@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.calib.blur import edge_blur_px, edge_blur_px_charuco
-from rgbde.calib.boards import CharucoBoard, Chessboard, Target
-from rgbde.calib.corners import as_points, nearest_spacing, refine_corners
+from rgbde.calib.boards import CharucoBoard, Chessboard, CircleGrid, Target
+from rgbde.calib.corners import as_points, nearest_spacing, refine_circle_centres, refine_corners
 from rgbde.calib.images import read_image, to_gray8
 from rgbde.errors import InputError
 
@@ -139,6 +139,8 @@ def detect(image: np.ndarray, target: Target, *, path: str = "<image>",
     size = (gray.shape[1], gray.shape[0])
     if isinstance(target, CharucoBoard):
         return _detect_charuco(gray, target, path, size, options)
+    if isinstance(target, CircleGrid):
+        return _detect_circles(gray, target, path, size, options)
     return _detect_chessboard(gray, target, path, size, options)
 
 
@@ -270,6 +272,112 @@ def _detect_charuco(gray, target: CharucoBoard, path, size, options) -> Detectio
     return Detection(path, size, True, None, detail, pts, ids, blur)
 
 
+def circle_blob_detector(image_size: tuple[int, int]):
+    """``cv2.SimpleBlobDetector`` for dark circles in board images made from frames or from events.
+
+    ``image_size`` (W, H). Reasons, against OpenCV's defaults:
+
+    - ``minArea`` 8 px (default 25): a DAVIS346 (346 x 260) sees a 20 mm circle at
+      0.5 m as an 11 px disc, and an event image's circles as small; 8 px keeps
+      discs of about 3 px across. ``maxArea`` 2 % of the image (default 5000 px):
+      a near circle in a 4K frame is larger than 5000 px, and the screen's dark
+      surround in an event image (no events: black) is not a circle at any size.
+    - Thresholds 20-230 in steps of 10, ``minRepeatability`` 3: an event image has
+      grainy grey levels (a count of events per pixel), so a blob must persist over
+      three thresholds; a one-threshold speck of noise does not.
+    - ``minCircularity`` 0.5 (default 0.8) and ``minInertiaRatio`` 0.15 (default
+      0.1): a circle tilted by 60 deg images as an ellipse of axis ratio 0.5
+      (circularity about 0.85 before pixelation), small pixelated blobs lose more;
+      0.15 still refuses streaks.
+    - ``minConvexity`` 0.8 (default 0.95): the grain of an event image frays the
+      small blobs' contours.
+    - ``minDistBetweenBlobs`` 2 px (default 10): neighbours in a small, far grid are
+      closer than 10 px, and the grid finder orders the points anyway.
+    """
+    import cv2
+
+    w, h = image_size
+    p = cv2.SimpleBlobDetector_Params()
+    p.blobColor = 0
+    p.minThreshold, p.maxThreshold, p.thresholdStep = 20.0, 230.0, 10.0
+    p.minRepeatability = 3
+    p.minDistBetweenBlobs = 2.0
+    p.filterByArea, p.minArea, p.maxArea = True, 8.0, max(100.0, 0.02 * w * h)
+    p.filterByCircularity, p.minCircularity = True, 0.5
+    p.filterByInertia, p.minInertiaRatio = True, 0.15
+    p.filterByConvexity, p.minConvexity = True, 0.8
+    return cv2.SimpleBlobDetector_create(p)
+
+
+def _find_grid(gray, pattern_size, asymmetric: bool, detector):
+    import cv2
+
+    flags = cv2.CALIB_CB_ASYMMETRIC_GRID if asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
+    # OpenCV's grid finder first; its clustering variant (a hierarchical clustering of the blobs and the
+    # grid's convex hull) where that fails: it finds grids under stronger perspective (a board tilted ~45 deg)
+    for extra in (0, cv2.CALIB_CB_CLUSTERING):
+        try:
+            found, centres = cv2.findCirclesGrid(gray, pattern_size, flags=flags | extra, blobDetector=detector)
+        except cv2.error:
+            continue
+        if found and centres is not None:
+            pts = as_points(centres)
+            if len(pts) == pattern_size[0] * pattern_size[1]:
+                return pts
+    return None
+
+
+def _detect_circles(gray, target: CircleGrid, path, size, options) -> Detection:
+    import cv2
+
+    # a light Gaussian (0.7 px) before the blob detector only: it joins the grain of an event image into
+    # blobs; the centres are refined on the image itself
+    smooth = cv2.GaussianBlur(gray, (0, 0), 0.7)
+    detector = circle_blob_detector(size)
+    keypoints = detector.detect(smooth)
+    pts = _find_grid(smooth, target.pattern_size, target.asymmetric, detector)
+    n_blobs = len(keypoints)
+    if options.probe_size and (pts is None or n_blobs > target.n_corners):
+        # another grid size among the blobs? (a larger grid also holds the expected one)
+        other = _probe_circle_grid(smooth, n_blobs, target, detector)
+        if other is not None:
+            return Detection(path, size, False, "board size mismatch",
+                             f"found a {other[0]}x{other[1]} {_kind_text(target)}, expected {target.cols}x{target.rows}",
+                             found_size=other)
+    if pts is None:
+        sharp = float(cv2.Laplacian(gray, cv2.CV_64F).var())
+        if sharp < 5.0:
+            return Detection(path, size, False, "blurred",
+                             f"image has almost no sharp edges (Laplacian variance {sharp:.1f})")
+        if 0 < n_blobs < target.n_corners:
+            return Detection(path, size, False, "partial",
+                             f"{n_blobs} circle-like blobs, a {target.cols}x{target.rows} {_kind_text(target)} has "
+                             f"{target.n_corners}")
+        return Detection(path, size, False, "not found",
+                         f"no {target.cols}x{target.rows} {_kind_text(target)} ({n_blobs} circle-like blobs)")
+    kp_xy = np.array([k.pt for k in keypoints], np.float64).reshape(-1, 2)
+    kp_size = np.array([k.size for k in keypoints], np.float64)
+    nearest = np.argmin(np.linalg.norm(pts[:, None, :] - kp_xy[None, :, :], axis=-1), axis=1)
+    pts = refine_circle_centres(gray, pts, kp_size[nearest])
+    return Detection(path, size, True, None, "", pts, np.arange(target.n_corners), None)
+
+
+def _probe_circle_grid(gray, n_blobs: int, target: CircleGrid, detector) -> tuple[int, int] | None:
+    """The size (cols, rows) of a circle grid of another size made of all ``n_blobs`` blobs, or ``None``."""
+    if n_blobs < 6 or n_blobs > 400:
+        return None
+    for a in range(2, n_blobs // 2 + 1):
+        if n_blobs % a or (a, n_blobs // a) == target.pattern_size:
+            continue
+        if _find_grid(gray, (a, n_blobs // a), target.asymmetric, detector) is not None:
+            return (a, n_blobs // a)
+    return None
+
+
+def _kind_text(target: CircleGrid) -> str:
+    return "asymmetric circle grid" if target.asymmetric else "circle grid"
+
+
 def _collinear(obj: np.ndarray) -> bool:
     if len(obj) < 3:
         return True
@@ -285,6 +393,14 @@ def usable(detections: list[Detection], target: Target, *, min_views: int, what:
     if len(good) >= min_views:
         return [d.observation(target) for d in good]
     mismatched = [d for d in detections if d.reason == "board size mismatch"]
+    if not good and mismatched and isinstance(target, CircleGrid):
+        sizes = sorted({tuple(d.found_size) for d in mismatched if d.found_size})
+        found = ", ".join(f"{c}x{r}" for c, r in sizes)
+        raise InputError(
+            "--board",
+            f"no image shows a {_target_size_text(target)}; {len(mismatched)} of {len(detections)} {what} show a "
+            f"{found} {_kind_text(target)} instead. --board counts circles per row x rows (OpenCV's patternSize).",
+        )
     if not good and mismatched:
         wide = target.cols >= target.rows if isinstance(target, Chessboard) else True
         sizes = sorted({(max(d.found_size), min(d.found_size)) if wide else (min(d.found_size), max(d.found_size))
@@ -305,10 +421,13 @@ def usable(detections: list[Detection], target: Target, *, min_views: int, what:
 def _target_size_text(target: Target) -> str:
     if isinstance(target, Chessboard):
         return f"{target.cols}x{target.rows} inner-corner"
+    if isinstance(target, CircleGrid):
+        return f"{target.cols}x{target.rows} {_kind_text(target)}"
     return f"{target.squares_x}x{target.squares_y}-square ChArUco"
 
 
 __all__ = [
+    "circle_blob_detector",
     "DetectOptions",
     "Detection",
     "Observation",

@@ -489,15 +489,20 @@ def event_views(path, pattern: str, **kwargs) -> tuple[list[EventView], tuple[in
     return views, size
 
 
-def grid_outlier_px(corners: np.ndarray, cols: int, rows: int) -> tuple[int, float]:
+def grid_outlier_px(corners: np.ndarray, cols: int, rows: int, *, board_xy: np.ndarray | None = None) -> tuple[int, float]:
     """The corner farthest from a smooth grid through the others: ``(index, distance [px])``.
 
     Each corner (``corners`` (cols * rows, 2), row by row as OpenCV orders them) is compared with a quadratic
     map from board indices (i, j) to pixels fitted to all the other corners (perspective and lens distortion
     over one board are close to quadratic): a corner the detector put on the wrong junction is pixels off,
-    a good one a fraction of a pixel.
+    a good one a fraction of a pixel. ``board_xy`` (N, 2): the points' board coordinates [spacings] (circle
+    grids); the map is then a homography plus a cubic in (x, y) fitted to what it leaves (the lens): a circle
+    grid spans more spacings than a 6x4 chessboard, over which the quadratic alone leaves pixels of perspective
+    (on the projected truth of a 4x7 asymmetric grid: 6 px at a corner; this map: under 2 px).
     """
     c = np.asarray(corners, np.float64).reshape(-1, 2)
+    if board_xy is not None:
+        return _grid_outlier_homography(c, np.asarray(board_xy, np.float64).reshape(-1, 2))
     j, i = np.divmod(np.arange(c.shape[0]), cols)
     basis = np.stack([np.ones(c.shape[0]), i, j, i * i, i * j, j * j], axis=1).astype(np.float64)
     worst, worst_d = 0, 0.0
@@ -510,17 +515,37 @@ def grid_outlier_px(corners: np.ndarray, cols: int, rows: int) -> tuple[int, flo
     return worst, worst_d
 
 
+def _grid_outlier_homography(c: np.ndarray, xy: np.ndarray) -> tuple[int, float]:
+    """``grid_outlier_px`` for points at board coordinates ``xy`` (N, 2): a homography plus a cubic."""
+    import cv2
+
+    x, y = xy[:, 0], xy[:, 1]
+    basis = np.stack([np.ones(len(xy)), x, y, x * x, x * y, y * y, x ** 3, x * x * y, x * y * y, y ** 3], axis=1)
+    worst, worst_d = 0, 0.0
+    for k in range(c.shape[0]):
+        keep = np.arange(c.shape[0]) != k
+        H, _ = cv2.findHomography(xy[keep], c[keep], 0)
+        if H is None:
+            continue
+        mapped = cv2.perspectiveTransform(xy.reshape(-1, 1, 2), H).reshape(-1, 2)
+        coef = np.linalg.lstsq(basis[keep], c[keep] - mapped[keep], rcond=None)[0]
+        d = float(np.linalg.norm(mapped[k] + basis[k] @ coef - c[k]))
+        if d > worst_d:
+            worst, worst_d = k, d
+    return worst, worst_d
+
+
 def detect_event_views(views: list[EventView], size: tuple[int, int], target, *, options=None, source: str = "",
                        max_grid_outlier_px: float = 3.0):
     """A ``Detection`` per view (views without an image are rejected with their reason).
 
-    A chessboard found with a corner more than ``max_grid_outlier_px`` off the smooth grid of the others
+    A chessboard (or circle grid) found with a corner (centre) more than ``max_grid_outlier_px`` off the smooth grid of the others
     (``grid_outlier_px``) is rejected as ``"corner outlier"``: an image made from events can have a junction
     the detector misplaces, and one such corner would bias the whole calibration.
     """
     from dataclasses import replace
 
-    from rgbde.calib.targets import Chessboard, DetectOptions, Detection, detect
+    from rgbde.calib.targets import Chessboard, CircleGrid, DetectOptions, Detection, detect
 
     options = DetectOptions() if options is None else options
     out = []
@@ -530,8 +555,9 @@ def detect_event_views(views: list[EventView], size: tuple[int, int], target, *,
             out.append(Detection(label, size, False, reason="no image", detail=v.reason or ""))
             continue
         d = detect(v.image, target, path=label, options=options)
-        if d.ok and isinstance(target, Chessboard) and d.corners is not None:
-            k, dist = grid_outlier_px(d.corners, target.cols, target.rows)
+        if d.ok and isinstance(target, (Chessboard, CircleGrid)) and d.corners is not None:
+            xy = target.object_points()[d.ids, :2] / target.square_m if isinstance(target, CircleGrid) else None
+            k, dist = grid_outlier_px(d.corners, target.cols, target.rows, board_xy=xy)
             if dist > max_grid_outlier_px:
                 d = replace(d, ok=False, reason="corner outlier",
                             detail=f"corner {k} is {dist:.1f} px off the smooth grid of the others "

@@ -144,11 +144,15 @@ def register(sub) -> None:
 
 
 def _board_args(q, required: bool = True) -> None:
+    q.add_argument("--target", default="chessboard", metavar="{chessboard,circles,acircles}",
+                   help="calibration target: chessboard (default; ChArUco with --marker), circles (symmetric "
+                        "circle grid) or acircles (OpenCV's asymmetric circle grid); docs/calibration.md")
     q.add_argument("--board", required=required, metavar="COLSxROWS",
                    help="chessboard inner corners (OpenCV patternSize), e.g. 6x4 for 7x5 squares; "
-                        "with --marker: ChArUco squares")
+                        "with --marker: ChArUco squares; circle grids: circles per row x rows (patternSize)")
     q.add_argument("--square", required=required, type=arg_types.positive_float, metavar="METRES",
-                   help="square size [m], e.g. 0.03")
+                   help="square size [m], e.g. 0.03; circle grids: the centre spacing (acircles: between rows, "
+                        "half the spacing within a row, as OpenCV's squareSize)")
     q.add_argument("--marker", type=arg_types.positive_float, default=None, metavar="METRES",
                    help="ChArUco marker size [m]")
     q.add_argument("--dictionary", default="DICT_4X4_50", help="ChArUco ArUco dictionary (default DICT_4X4_50)")
@@ -175,7 +179,7 @@ def _out_args(q, default: str, yaml: bool = True) -> None:
 def _target(args):
     from rgbde.calib.targets import parse_board
 
-    return parse_board(args.board, args.square, marker_m=args.marker, dictionary=args.dictionary)
+    return parse_board(args.board, args.square, marker_m=args.marker, dictionary=args.dictionary, kind=args.target)
 
 
 def _options(args):

@@ -66,8 +66,12 @@ def register(sub) -> None:
     q.add_argument("--pattern", choices=["blinking", "moving"], default="blinking", help="default blinking")
     q.add_argument("--views", type=arg_types.count, default=20, help="board poses (default 20)")
     q.add_argument("--seed", type=arg_types.seed, default=0, help="random seed")
-    q.add_argument("--board", default="6x4", metavar="COLSxROWS", help="inner corners (default 6x4)")
-    q.add_argument("--square", type=arg_types.positive_float, default=0.03, help="square size [m] (default 0.03)")
+    q.add_argument("--target", default="chessboard", metavar="{chessboard,circles,acircles}",
+                   help="what the board shows: a chessboard (default), a symmetric or an asymmetric circle grid")
+    q.add_argument("--board", default=None, metavar="COLSxROWS",
+                   help="chessboard inner corners, circle grids: circles per row x rows (default 6x4; acircles 4x7)")
+    q.add_argument("--square", type=arg_types.positive_float, default=0.03,
+                   help="square size, circle grids: centre spacing [m] (default 0.03)")
     q.add_argument("--imu-seconds", type=arg_types.nonnegative_float, default=60.0,
                    help="the rig waved by hand after the views, for the IMU sync [s] (default 60)")
     q.add_argument("--offset-us", type=int, default=1_234_567,
@@ -87,10 +91,11 @@ def run_calibration(args: argparse.Namespace) -> int:
     from rgbde.io.outputs import OutputPlan
     from rgbde.synth.calibration_recording import CalibrationRecordingConfig, simulate_calibration
 
-    board = parse_board(args.board, args.square)
+    default = "4x7" if args.target == "acircles" else "6x4"
+    board = parse_board(args.board or default, args.square, kind=args.target)
     if not hasattr(board, "cols"):
-        raise InputError("--board", "simulate calibration draws chessboards (COLSxROWS inner corners)")
-    config = CalibrationRecordingConfig(pattern=args.pattern, views=args.views, seed=args.seed, cols=board.cols,
+        raise InputError("--board", "simulate calibration draws chessboards (COLSxROWS inner corners) and circle grids")
+    config = CalibrationRecordingConfig(pattern=args.pattern, target=args.target, views=args.views, seed=args.seed, cols=board.cols,
                                         rows=board.rows, square_m=board.square_m, imu_seconds=args.imu_seconds,
                                         offset_us=args.offset_us, drift_ppm=args.drift_ppm, rgb_scale=args.rgb_scale,
                                         noise=not args.no_noise)

@@ -1,4 +1,4 @@
-"""A calibration recording with known truth: a chessboard shown to the RGB-D-E rig, events, frames and both IMUs.
+"""A calibration recording with known truth: a chessboard or circle grid shown to the RGB-D-E rig, events, frames, IMUs.
 
 ``simulate_calibration(out, config)`` writes into the folder ``out``:
 
@@ -13,7 +13,8 @@
   view so ``calibrate rig`` pairs them;
 - ``truth.json``: cameras (``event_camera: {fx, fy, cx, cy, width, height, model,
   dist}``, ``rgb_camera``, ``depth_camera``), ``T_event_rgb`` and ``T_event_depth``,
-  the board, every view's ``T_event_board`` with its time span on the DAVIS clock,
+  the board (``board.type``: ``chessboard``, ``circles`` or ``acircles``, also as
+  ``target``), every view's ``T_event_board`` with its time span on the DAVIS clock,
   and the clock truth ``offset_us``, ``drift_ppm``, ``ref_kinect_us``.
 
 Patterns. ``blinking``: the board is shown on a screen that is still during a view
@@ -24,6 +25,10 @@ dark (the simulator restarts from the new view: those events are not modelled).
 (raised-cosine) translation of ``sweep_m`` and a turn of ``sweep_deg`` over
 ``sweep_ms``, rendered every ``render_step_us``; the board is held still between
 sweeps (no events).
+
+Targets (``target``): OpenCV's chessboard (``cols x rows`` inner corners, one white
+square's margin), or a circle grid (``circles``, ``acircles``: black circles of
+``CircleGrid.radius_m`` on white, one nearest-centre distance of margin).
 
 Images come from the project's renderer (``rgbde.render.Renderer``): the board is a
 textured rectangle (``rgbde.synth.distractor.rectangle_mesh``) rendered through a
@@ -55,7 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.calib.synthetic import camera_rays, default_cameras, default_extrinsics, random_board_pose
-from rgbde.calib.targets import Chessboard
+from rgbde.calib.targets import TARGET_KINDS, Chessboard, CircleGrid, Target, parse_board
 from rgbde.errors import InputError
 from rgbde.events import EVENT_DTYPE
 from rgbde.geometry.conventions import US_PER_S, deg_from_rad, ratio_from_ppm, s_from_ms, s_from_us, us_from_s
@@ -65,8 +70,10 @@ from rgbde.geometry import CameraModel, compose, invert, make_pose, matrix_from_
 PATTERNS = ("blinking", "moving")
 #: Grey levels (linear intensity, 0-255) of the scene.
 BOARD_BLACK, BOARD_WHITE, SCREEN_DARK, BACKGROUND = 50.0, 200.0, 35.0, 110.0
-#: Texels per board square.
+#: Texels per board square (circle grids: per centre spacing).
 TEXELS_PER_SQUARE = 48
+#: Sub-samples per texel side where a circle's edge crosses a texel (its grey is the covered fraction).
+CIRCLE_EDGE_SUBSAMPLES = 8
 #: An LCD's switching time between board and dark [us].
 SCREEN_RAMP_US = 2000
 KINECT_IMU_RATE_HZ = 1600.0
@@ -78,6 +85,7 @@ class CalibrationRecordingConfig:
     """What ``simulate_calibration`` records (see the module docstring)."""
 
     pattern: str = "blinking"
+    target: str = "chessboard"
     views: int = 20
     seed: int = 0
     cols: int = 6
@@ -106,6 +114,8 @@ class CalibrationRecordingConfig:
     def __post_init__(self):
         if self.pattern not in PATTERNS:
             raise InputError("--pattern", f"must be one of {PATTERNS}, got {self.pattern!r}")
+        if self.target not in TARGET_KINDS:
+            raise InputError("--target", f"must be one of {TARGET_KINDS}, got {self.target!r}")
         if self.views < 1:
             raise InputError("--views", f"must be at least 1, got {self.views}")
         if self.offset_us < 0:
@@ -114,8 +124,8 @@ class CalibrationRecordingConfig:
             raise InputError("--imu-seconds", f"must be >= 0, got {self.imu_seconds}")
 
     @property
-    def board(self) -> Chessboard:
-        return Chessboard(self.cols, self.rows, self.square_m)
+    def board(self) -> Target:
+        return parse_board(f"{self.cols}x{self.rows}", self.square_m, kind=self.target)
 
 
 def davis_time_us(t_kinect_us, offset_us: float, drift_ppm: float, ref_kinect_us: float = 0.0):
@@ -134,8 +144,10 @@ def kinect_time_us(t_davis_us, offset_us: float, drift_ppm: float, ref_kinect_us
 # ------------------------------------------------------------------ rendering
 
 
-def board_texture(board: Chessboard, *, black: float = BOARD_BLACK, white: float = BOARD_WHITE) -> np.ndarray:
+def board_texture(board: Target, *, black: float = BOARD_BLACK, white: float = BOARD_WHITE) -> np.ndarray:
     """(H, W, 3) uint8 texture of the printed area (squares and a one-square white margin), row 0 at board y0."""
+    if isinstance(board, CircleGrid):
+        return circle_grid_texture(board, black=black, white=white)
     n_x, n_y = board.cols + 3, board.rows + 3  # squares -1..cols plus the margin on both sides
     k = TEXELS_PER_SQUARE
     j, i = np.mgrid[0:n_y * k, 0:n_x * k] // k  # square index from the margin's corner
@@ -146,10 +158,56 @@ def board_texture(board: Chessboard, *, black: float = BOARD_BLACK, white: float
     return np.repeat(np.clip(np.rint(grey), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
 
 
-def board_extent(board: Chessboard) -> tuple[float, float, float, float]:
+def circle_grid_texture(board: CircleGrid, *, black: float = BOARD_BLACK, white: float = BOARD_WHITE) -> np.ndarray:
+    """(H, W, 3) uint8 texture of a circle grid's printed area (``CircleGrid.extent``), row 0 at board y0.
+
+    ``TEXELS_PER_SQUARE`` texels per centre spacing; a texel's grey is ``white`` minus the fraction of it a
+    circle covers (``CIRCLE_EDGE_SUBSAMPLES``^2 samples) times ``white - black``, so the circles' edges are
+    anti-aliased and their centroids exact in the texture.
+    """
+    x0, y0, _, _ = board.extent()
+    texel_m = board.square_m / TEXELS_PER_SQUARE
+    ny, nx = circle_grid_texture_shape(board)
+    ss = CIRCLE_EDGE_SUBSAMPLES
+    cover = np.zeros((ny, nx))
+    r = board.radius_m
+    offs = (np.arange(ss) + 0.5) / ss
+    for cx, cy, _ in board.object_points():
+        i0, i1 = int(np.floor((cx - r - x0) / texel_m)) - 1, int(np.ceil((cx + r - x0) / texel_m)) + 1
+        j0, j1 = int(np.floor((cy - r - y0) / texel_m)) - 1, int(np.ceil((cy + r - y0) / texel_m)) + 1
+        i0, j0, i1, j1 = max(i0, 0), max(j0, 0), min(i1, nx), min(j1, ny)
+        sx = x0 + (np.arange(i0, i1)[:, None] + offs[None, :]).ravel() * texel_m  # sample x of each sub-texel
+        sy = y0 + (np.arange(j0, j1)[:, None] + offs[None, :]).ravel() * texel_m
+        inside = (sx[None, :] - cx) ** 2 + (sy[:, None] - cy) ** 2 <= r * r
+        cover[j0:j1, i0:i1] += inside.reshape(j1 - j0, ss, i1 - i0, ss).mean(axis=(1, 3))
+    grey = white - np.clip(cover, 0.0, 1.0) * (white - black)
+    return np.repeat(np.clip(np.rint(grey), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def board_extent(board: Target) -> tuple[float, float, float, float]:
     """(x0, y0, x1, y1) [m] of the printed area in the board frame."""
+    if isinstance(board, CircleGrid):
+        x0, y0, _, _ = board.extent()
+        texel_m = board.square_m / TEXELS_PER_SQUARE
+        tex = circle_grid_texture_shape(board)
+        return (x0, y0, x0 + tex[1] * texel_m, y0 + tex[0] * texel_m)  # whole texels, as the texture has them
     s = board.square_m
     return (-2 * s, -2 * s, (board.cols + 1) * s, (board.rows + 1) * s)
+
+
+def circle_grid_texture_shape(board: CircleGrid) -> tuple[int, int]:
+    """(H, W) texels of ``circle_grid_texture(board)``."""
+    x0, y0, x1, y1 = board.extent()
+    texel_m = board.square_m / TEXELS_PER_SQUARE
+    return int(round((y1 - y0) / texel_m)), int(round((x1 - x0) / texel_m))
+
+
+def pose_proxy(board: Target) -> Chessboard:
+    """A chessboard with ``board``'s points' bounding box, for ``random_board_pose`` (which turns a board about the
+    middle of its ``cols x rows`` grid): an asymmetric grid's rows span ``2 cols - 1`` spacings."""
+    if isinstance(board, CircleGrid) and board.asymmetric:
+        return Chessboard(2 * board.cols, board.rows, board.square_m)
+    return Chessboard(board.cols, board.rows, board.square_m)
 
 
 class BoardRenderer:
@@ -158,7 +216,7 @@ class BoardRenderer:
     ``image(cam, T_cam_board, lit=True)`` -> (H, W) float64 linear intensity [0-255].
     """
 
-    def __init__(self, board: Chessboard, *, supersample: int = 3):
+    def __init__(self, board: Target, *, supersample: int = 3):
         from rgbde.render import Renderer
         from rgbde.synth.distractor import rectangle_mesh
 
@@ -224,7 +282,7 @@ def draw_views(config: CalibrationRecordingConfig, cameras: dict, T_cam_event: d
         tries += 1
         if tries > 500 * config.views:
             raise InputError("--views", f"could not place {config.views} board views inside every camera")
-        T = random_board_pose(rng, board, distance_m=config.distance_m, max_tilt_deg=config.max_tilt_deg,
+        T = random_board_pose(rng, pose_proxy(board), distance_m=config.distance_m, max_tilt_deg=config.max_tilt_deg,
                               max_offset=0.2)
         ok = True
         for c, cam in cameras.items():
@@ -441,6 +499,7 @@ def simulate_calibration(out: str | Path, config: CalibrationRecordingConfig, *,
 
     truth = {
         "pattern": config.pattern,
+        "target": config.target,
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()},
         "event_camera": cam_dict(ev_cam), "rgb_camera": cam_dict(cameras["rgb"]),
         "depth_camera": cam_dict(cameras["depth"]),
@@ -500,6 +559,6 @@ def write_davis_aedat4(path: Path, events: np.ndarray, size: tuple[int, int], ap
     del writer
 
 
-__all__ = ["BoardRenderer", "CalibrationRecordingConfig", "ImuTruth", "PATTERNS", "board_texture", "davis_time_us",
+__all__ = ["BoardRenderer", "circle_grid_texture", "pose_proxy", "CalibrationRecordingConfig", "ImuTruth", "PATTERNS", "board_texture", "davis_time_us",
            "imu_samples", "kinect_time_us", "moving_board_pose", "simulate_calibration", "sweep_pose",
            "write_davis_aedat4"]
