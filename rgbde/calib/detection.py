@@ -399,7 +399,8 @@ def usable(detections: list[Detection], target: Target, *, min_views: int, what:
         raise InputError(
             "--board",
             f"no image shows a {_target_size_text(target)}; {len(mismatched)} of {len(detections)} {what} show a "
-            f"{found} {_kind_text(target)} instead. --board counts circles per row x rows (OpenCV's patternSize).",
+            f"{found} {_kind_text(target)} instead (e.g. {mismatched[0].path}). --board counts circles per row "
+            f"x rows (OpenCV's patternSize).",
         )
     if not good and mismatched:
         wide = target.cols >= target.rows if isinstance(target, Chessboard) else True
