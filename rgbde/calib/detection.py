@@ -349,7 +349,7 @@ def _detect_circles(gray, target: CircleGrid, path, size, options) -> Detection:
         if sharp < 5.0:
             return Detection(path, size, False, "blurred",
                              f"image has almost no sharp edges (Laplacian variance {sharp:.1f})")
-        if 0 < n_blobs < target.n_corners:
+        if target.n_corners // 2 <= n_blobs < target.n_corners:  # most of the grid, some circles missing
             return Detection(path, size, False, "partial",
                              f"{n_blobs} circle-like blobs, a {target.cols}x{target.rows} {_kind_text(target)} has "
                              f"{target.n_corners}")
