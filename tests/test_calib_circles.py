@@ -11,8 +11,9 @@ import cv2
 import numpy as np
 import pytest
 
+from rgbde.calib.circle_bias import circle_image_centroids, corrected_observation, perspective_bias_px
 from rgbde.calib.event_patterns import calibrate_intrinsics_events
-from rgbde.calib.targets import CircleGrid, detect, parse_board, target_from_dict
+from rgbde.calib.targets import CircleGrid, Observation, detect, parse_board, target_from_dict
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, transform_points
 from rgbde.synth.calibration_recording import BoardRenderer, CalibrationRecordingConfig, simulate_calibration
@@ -41,19 +42,9 @@ def _pose(tilt_deg, z_m: float, grid: CircleGrid) -> np.ndarray:
     return make_pose(R, np.array([0.0, 0.0, z_m]) - R @ middle)
 
 
-def _ellipse_centroids(cam: CameraModel, T_cam_board: np.ndarray, grid: CircleGrid, n: int = 256) -> np.ndarray:
-    """(N, 2) area centroids [px] of the circles' images (their rims projected, the polygon's centroid)."""
-    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    out = []
-    for c in grid.object_points():
-        rim = np.stack([c[0] + grid.radius_m * np.cos(a), c[1] + grid.radius_m * np.sin(a), np.zeros(n)], axis=1)
-        q = cam.project(transform_points(T_cam_board, rim))
-        x, y = q[:, 0], q[:, 1]
-        x1, y1 = np.roll(x, -1), np.roll(y, -1)
-        cross = x * y1 - x1 * y
-        area = cross.sum() / 2
-        out.append([((x + x1) * cross).sum() / (6 * area), ((y + y1) * cross).sum() / (6 * area)])
-    return np.array(out)
+def _ellipse_centroids(cam: CameraModel, T_cam_board: np.ndarray, grid: CircleGrid) -> np.ndarray:
+    """(N, 2) area centroids [px] of the circles' images (``test_circle_image_centroids_are_the_conics_centres``)."""
+    return circle_image_centroids(cam, T_cam_board, grid.object_points(), grid.radius_m)
 
 
 def _in_truth_order(found: np.ndarray, truth: np.ndarray, grid: CircleGrid) -> np.ndarray:
@@ -93,6 +84,23 @@ def test_parse_board_and_rig_config_round_trip():
         parse_board("4x11", 0.02, kind="circles", marker_m=0.01)
 
 
+def test_circle_image_centroids_are_the_conics_centres():
+    # pinhole: a circle's image is the conic H^-T C H^-1 (H = K [r1 r2 t]); its centre is its area centroid
+    cam = CameraModel(346, 260, 262.4, 262.1, 171.3, 131.2)
+    T = _pose((40.0, -25.0, 10.0), 0.3, GRID)
+    H = cam.K @ T[:3][:, [0, 1, 3]]
+    Hi = np.linalg.inv(H)
+    expected = []
+    for x, y, _ in GRID.object_points():
+        C = np.array([[1.0, 0, -x], [0, 1.0, -y], [-x, -y, x * x + y * y - GRID.radius_m ** 2]])
+        Ci = Hi.T @ C @ Hi
+        expected.append(-np.linalg.solve(Ci[:2, :2], Ci[:2, 2]))
+    got = circle_image_centroids(cam, T, GRID.object_points(), GRID.radius_m, rim_points=512)
+    np.testing.assert_allclose(got, np.array(expected), atol=1e-4)
+    bias = perspective_bias_px(cam, T, GRID)
+    assert 0.05 < np.abs(bias).max() < 0.5  # px: what the correction takes out
+
+
 # ------------------------------------------------------------------ detection on rendered views
 
 
@@ -116,6 +124,10 @@ def test_centres_on_a_rendered_view_agree_with_the_projected_truth(grid, tilt):
     assert 0.01 < np.sqrt(np.mean(bias ** 2)) < 0.1 and np.abs(bias).max() < 0.2
     err = found - truth
     assert np.sqrt(np.mean(err ** 2)) < 0.1 and np.abs(err).max() < 0.2
+    # taken out at the true pose (as calibrate_intrinsics_target does at the fitted one), the centres are the truth's
+    obs = Observation("view", cam.size, grid.object_points(), found, np.arange(grid.n_corners))
+    fixed = corrected_observation(obs, cam, T, grid).image_points
+    assert np.sqrt(np.mean((fixed - truth) ** 2)) < 0.02
 
 
 def test_wrong_board_size_is_a_size_mismatch():
@@ -151,7 +163,7 @@ def test_blinking_acircles_intrinsics_close_to_the_truth(blinking):
     run, views = calibrate_intrinsics_events(out / "events.aedat4", "blinking", GRID, model="k1k2")
     assert len(views) == 6 and all(d.ok for d in run.detections), [d.describe() for d in run.detections]
     cam, e = run.result.camera, truth["event_camera"]
-    # 6 views measure fx +0.13 %, fy +0.13 %, cx +0.09 px, cy -0.66 px; 20 views: docs/calibration.md
+    # 6 views measure fx +0.14 %, fy +0.14 %, cx +0.03 px, cy -0.48 px; 20 views: docs/calibration.md
     assert abs(cam.fx / e["fx"] - 1) < 0.005 and abs(cam.fy / e["fy"] - 1) < 0.005
     assert abs(cam.cx - e["cx"]) < 1.5 and abs(cam.cy - e["cy"]) < 1.5
     # the event views' centres: about 0.1 px RMS from the projected truth

@@ -572,7 +572,7 @@ def calibrate_intrinsics_events(path, pattern: str, target, *, model: str = "aut
 
     Returns ``(IntrinsicsRun, views)``; ``save_views``: a folder to write each view's image to (PNG, by view name).
     """
-    from rgbde.calib.intrinsics import calibrate_intrinsics
+    from rgbde.calib.circle_bias import calibrate_intrinsics_target
     from rgbde.calib.pipeline import IntrinsicsRun
     from rgbde.calib.targets import usable
 
@@ -586,7 +586,8 @@ def calibrate_intrinsics_events(path, pattern: str, target, *, model: str = "aut
             if v.image is not None:
                 cv2.imwrite(str(Path(save_views) / f"{v.name}.png"), v.image)
     obs = usable(detections, target, min_views=min_views, what=f"board views of {path}")
-    return IntrinsicsRun(target, detections, calibrate_intrinsics(obs, model=model, folds=folds), obs), views
+    result, obs = calibrate_intrinsics_target(obs, target, model=model, folds=folds)
+    return IntrinsicsRun(target, detections, result, obs), views
 
 
 __all__ = ["EventView", "blink_bursts", "blinking_views", "calibrate_intrinsics_events", "detect_event_views",

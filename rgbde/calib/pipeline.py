@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.calib.extrinsics import RigResult, calibrate_rig
-from rgbde.calib.intrinsics import MIN_VIEWS, IntrinsicsResult, calibrate_intrinsics
+from rgbde.calib.circle_bias import calibrate_intrinsics_target
+from rgbde.calib.intrinsics import MIN_VIEWS, IntrinsicsResult
 from rgbde.calib.targets import DetectOptions, Target, detect_files, expand_images, usable
 from rgbde.errors import InputError
 from rgbde.geometry import deg_from_rad, rotation_angle
@@ -40,7 +41,8 @@ def calibrate_intrinsics_files(images, target: Target, *, model: str = "auto", f
     paths = expand_images(images)
     detections = detect_files(paths, target, options=options)
     obs = usable(detections, target, min_views=min_views)
-    return IntrinsicsRun(target, detections, calibrate_intrinsics(obs, model=model, folds=folds), obs)
+    result, obs = calibrate_intrinsics_target(obs, target, model=model, folds=folds)
+    return IntrinsicsRun(target, detections, result, obs)
 
 
 def view_key(path: str, *, pair_by: str, index: int):
@@ -125,10 +127,10 @@ def calibrate_rig_files(cameras: dict, target: Target, *, reference: str, models
             raise InputError(clash[1], f"pairs with {Path(clash[0]).name} (both view {k}); name files uniquely or use pair_by: index")
         detections = detect_files(paths, target, options=options)
         obs_list = usable(detections, target, min_views=min_views, what=f"{name} images")
-        by_path = {o.name: o for o in obs_list}
+        result, obs_list = calibrate_intrinsics_target(obs_list, target, model=models.get(name, "auto"))
+        by_path = {o.name: o for o in obs_list}  # circle grids: the centres without their perspective bias
         observations[name] = {k: by_path[p] for p, k in zip(paths, keys) if p in by_path}
-        runs[name] = IntrinsicsRun(target, detections,
-                                   calibrate_intrinsics(obs_list, model=models.get(name, "auto")), obs_list)
+        runs[name] = IntrinsicsRun(target, detections, result, obs_list)
     cams = {n: runs[n].result.camera for n in cameras}
     rig = calibrate_rig(observations, cams, reference=reference, target=target, refine_intrinsics=refine_intrinsics,
                         min_views=min_views)
