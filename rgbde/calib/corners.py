@@ -123,7 +123,7 @@ def refine_circle_centres(gray: np.ndarray, centres: np.ndarray, diameters_px: n
     error) but stops 1 px short of where the nearest neighbour's blob begins; it
     follows the centroid for ``iterations`` rounds. Under perspective this is the
     centre of the imaged ellipse, which is not the image of the circle's centre
-    (``docs/calibration.md`` gives the size of that bias).
+    (``rgbde.calib.circle_bias`` measures that bias and takes it out).
     """
     img = np.asarray(gray, dtype=np.float64)
     h, w = img.shape[:2]
