@@ -171,20 +171,24 @@ def test_the_trackers_can_run_another_mode_than_the_files(weights, tmp_path):
         load_net(flip4, "event", backend="torch", test_time="sideways")
 
 
-def test_the_live_cascade_is_the_single_view_event_net_and_two_rgbd_iterations():
+def test_the_live_cascade_is_the_single_view_event_net_and_two_or_three_rgbd_iterations():
     from types import SimpleNamespace
 
     from rgbde.geometry import CameraModel
     from rgbde.learn.test_time import FlipAveraged
     from rgbde.learn.weights import shipped_path
     from rgbde.track.factory import LIVE_RGBD_ITERATIONS, tracker_factory
+    from rgbde.track.learned import EarlyExit
 
     cam = CameraModel(fx=300.0, fy=300.0, cx=160.0, cy=120.0, width=320, height=240)
     seq = SimpleNamespace(rgb_camera=cam, event_camera=cam, T_event_rgb=np.eye(4))
     live = tracker_factory("cascade-live", backend="torch", threads=1)(seq)
     ref = tracker_factory("cascade", backend="torch", threads=1)(seq)
     assert live.name == "cascade-live" and ref.name == "cascade"
-    assert live.iterations == LIVE_RGBD_ITERATIONS == 2 and ref.iterations == 3
+    assert live.iterations == LIVE_RGBD_ITERATIONS == 3 and ref.iterations == 3
+    assert ref.early_exit is None
+    assert isinstance(live.early_exit, EarlyExit) and live.early_exit.min_iterations == 2
+    assert (live.early_exit.translation_m, live.early_exit.rotation_rad) == pytest.approx((0.003, np.deg2rad(2.0)))
     assert read_metadata(shipped_path("event")).get("test_time") == "flip4"
     assert isinstance(ref.event_predictor.net.model, FlipAveraged)
     assert not isinstance(live.event_predictor.net.model, FlipAveraged)

@@ -193,3 +193,32 @@ def test_event_pieces_are_capped_and_longer_pieces_scale_the_delta():
                    make_pose(np.eye(3), [0, 0, 0.6]), np.eye(4))
     assert net.calls == 3
     np.testing.assert_allclose(T[:3, 3], [0.0, 0.01 * 200_000 / 33_333, 0.6], atol=1e-6)
+
+
+class HalvingPredictor:
+    """A frame net that moves the pose towards the truth by half the remaining translation per pass."""
+
+    def __init__(self, T_true):
+        self.T_true, self.calls = T_true, 0
+
+    def predict(self, rgb, depth, T):
+        self.calls += 1
+        return 0.5 * (self.T_true[:3, 3] - T[:3, 3]), np.zeros(3)
+
+
+@pytest.mark.parametrize("start_mm, passes", [(1.5, 2), (3.0, 2), (6.0, 3), (40.0, 3)])
+def test_early_exit_stops_the_rgbd_passes_once_converged(start_mm, passes):
+    """After 2 passes the refinement stops when the last delta was under 1 mm; never beyond ``iterations``."""
+    from rgbde.track.learned import EarlyExit, refine_with_frames
+
+    T_true = make_pose(np.eye(3), [0.0, 0.0, 0.6])
+    T0 = make_pose(np.eye(3), [start_mm * 1e-3, 0.0, 0.6])
+    obs = Observation(np.zeros((2, 2, 3), np.uint8), np.ones((2, 2), np.float32), np.zeros(0, EVENT_DTYPE), 0, 1, 0)
+    net = HalvingPredictor(T_true)
+    T = refine_with_frames(net, obs, T0, 3, EarlyExit(min_iterations=2, translation_m=0.001))
+    # pass k moves start / 2**k: the 2nd pass's delta is start / 4, under 1 mm for starts below 4 mm
+    assert net.calls == passes
+    np.testing.assert_allclose(T[0, 3], start_mm * 1e-3 / 2 ** passes, atol=1e-12)
+    full = HalvingPredictor(T_true)
+    refine_with_frames(full, obs, T0, 3)
+    assert full.calls == 3

@@ -210,7 +210,7 @@ def test_trackers_and_validation_take_the_object_and_refuse_mismatched_weights(b
         rgb_camera = default_rgb_camera()
 
     icp = tracker_factory("icp", object_ref=str(box_folder))(Seq())
-    assert icp.diameter_m == pytest.approx(DIAMETER, rel=1e-6)
+    assert icp.fit.diameter_m == pytest.approx(DIAMETER, rel=1e-6)
     predictor = load_frame_predictor(None, default_rgb_camera())
     assert predictor.ctx.object_model is default_object()
 

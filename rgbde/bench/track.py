@@ -18,7 +18,8 @@ with the share of frames whose correction was kept, ``..._accepted``).
 
 Live (``rgbde track --live``, docs/live.md): ``live_cascade_ms`` is the
 median step of the live cascade (``cascade-live``: the event net's single
-view, ``LIVE_RGBD_ITERATIONS`` RGB-D iterations) through the streaming
+view, 2 RGB-D iterations and a third where the second still moved the pose)
+through the streaming
 tracker with ``--protocol continuous`` (every frame, as fast as it goes),
 ``live_reference_cascade_ms`` the same for the reference cascade, and
 ``live_latency_p90_ms`` the 90th percentile of arrival -> pose when the same
@@ -26,7 +27,7 @@ sequence is replayed at its recorded rate (a producer thread, newest frame
 first, overtaken frames dropped: ``live_dropped``). ``live_levers`` times the
 cheaper live configurations the same way, with their failures at 30 fps:
 the event net without test-time view averaging (one pass instead of the
-file's), and 2 or 1 RGB-D iterations after the event net's guess.
+file's), 2 or 1 RGB-D iterations after the event net's guess, and the live configuration (``live``).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ import numpy as np
 
 from rgbde.bench.timing import median_ms
 from rgbde.geometry.conventions import mm_from_m, ms_from_s
-from rgbde.track.factory import LIVE_EVENT_TEST_TIME, LIVE_RGBD_ITERATIONS
+from rgbde.track.factory import LIVE_EVENT_TEST_TIME, LIVE_RGBD_ITERATIONS, live_early_exit
 
 
 class _InMemory:
@@ -158,15 +159,15 @@ def _live_times(mem) -> dict:
     from rgbde.track.predictors import load_event_predictor, load_frame_predictor
     from rgbde.track.stream import replay
 
-    def cascade(test_time=None, iterations=3):
+    def cascade(test_time=None, iterations=3, early_exit=None):
         return CascadeTracker(load_event_predictor(None, mem.event_camera, test_time=test_time),
                               load_frame_predictor(None, mem.rgb_camera), mem.rgb_camera, mem.T_event_rgb,
-                              iterations=iterations)
+                              iterations=iterations, early_exit=early_exit)
 
     def step_ms(tracker) -> float:
         return float(np.median(replay(tracker, mem, continuous=True).latency_ms[2:]))
 
-    live = {"test_time": LIVE_EVENT_TEST_TIME, "iterations": LIVE_RGBD_ITERATIONS}
+    live = {"test_time": LIVE_EVENT_TEST_TIME, "iterations": LIVE_RGBD_ITERATIONS, "early_exit": live_early_exit()}
     out = {"live_cascade_ms": step_ms(cascade(**live)), "live_reference_cascade_ms": step_ms(cascade())}
     rt = replay(cascade(**live), mem, realtime=True, continuous=True)
     out["live_latency_p90_ms"] = float(np.percentile(rt.latency_ms[1:], 90)) if len(rt.latency_ms) > 1 else None
@@ -174,7 +175,8 @@ def _live_times(mem) -> dict:
     levers = {}
     for name, kwargs in (("reference", {}), ("single_view_event_net", {"test_time": "none"}),
                          ("rgbd_iterations_2", {"iterations": 2}), ("rgbd_iterations_1", {"iterations": 1}),
-                         ("single_view_and_iterations_2", {"test_time": "none", "iterations": 2})):
+                         ("single_view_and_iterations_2", {"test_time": "none", "iterations": 2}),
+                         ("live", live)):
         levers[name] = {"ms": step_ms(cascade(**kwargs)), "failures_30fps": int(track_sequence(cascade(**kwargs),
                                                                                                  mem).failures)}
     out["live_levers"] = levers

@@ -6,9 +6,10 @@ given; each factory returns a fresh tracker for a sequence (its cameras and
 extrinsics come from the sequence). ``NAME+icp`` is tracker ``NAME`` followed
 by a checked ICP correction of its pose (``rgbde.track.refine``).
 ``cascade-live`` is the cascade as ``rgbde track --live`` runs it: the event
-net's single view (no test-time averaging) and ``LIVE_RGBD_ITERATIONS`` RGB-D
-iterations, for a step inside a camera's frame budget (docs/live.md gives its
-speed and its failures beside the cascade's).
+net's single view (no test-time averaging) and 2 RGB-D iterations, a third
+only where the second still moved the pose by 3 mm or 2 deg (``LIVE_EARLY_EXIT``),
+for a step inside a camera's frame budget (docs/live.md gives its speed and
+its failures beside the cascade's).
 """
 
 from __future__ import annotations
@@ -20,7 +21,19 @@ TRACKERS = ("frame", "event", "cascade", "cascade-live", "icp", "frame+icp", "ca
 
 #: The live cascade's event-net view averaging and RGB-D iterations (the reference cascade: the file's mode, 3).
 LIVE_EVENT_TEST_TIME = "none"
-LIVE_RGBD_ITERATIONS = 2
+LIVE_RGBD_ITERATIONS = 3
+#: ... of which the third runs only where the second still moved the pose (docs/live.md, "Speed").
+LIVE_EARLY_EXIT_SETTINGS = {"min_iterations": 2, "translation_m": 0.003, "rotation_deg": 2.0}
+
+
+def live_early_exit():
+    """The live cascade's ``rgbde.track.learned.EarlyExit`` (``LIVE_EARLY_EXIT_SETTINGS``)."""
+    from rgbde.geometry.conventions import rad_from_deg
+    from rgbde.track.learned import EarlyExit
+
+    cfg = LIVE_EARLY_EXIT_SETTINGS
+    return EarlyExit(min_iterations=cfg["min_iterations"], translation_m=cfg["translation_m"],
+                     rotation_rad=float(rad_from_deg(cfg["rotation_deg"])))
 
 
 def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DEFAULT_BACKEND,
@@ -76,7 +89,8 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
                 return EventTracker(ev, seq.rgb_camera, seq.T_event_rgb)
             tracker = CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
                                      seq.rgb_camera, seq.T_event_rgb,
-                                     iterations=LIVE_RGBD_ITERATIONS if live else 3)
+                                     iterations=LIVE_RGBD_ITERATIONS if live else 3,
+                                     early_exit=live_early_exit() if live else None)
             tracker.name = name
             return tracker
 

@@ -21,12 +21,14 @@ consecutive pieces of about the net's 33 ms (``event_pieces``, at most
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from rgbde.errors import InputError
 from rgbde.geometry import apply_delta, compose, invert, rotate_delta
+from rgbde.geometry.conventions import rad_from_deg
 from rgbde.track.base import Observation, object_in_view
 from rgbde.track.protocol import WINDOW_US
 
@@ -70,12 +72,32 @@ class _PoseTracker:
         return self.T_rgb_obj.copy()
 
 
+@dataclass(frozen=True)
+class EarlyExit:
+    """Stop the RGB-D iterations once they have converged.
+
+    After ``min_iterations`` passes, a pass whose delta is below both
+    ``translation_m`` and ``rotation_rad`` ends the refinement: the net has
+    nothing left to correct that it can see, and a further pass would move the
+    pose by less than the net's own per-frame error (about 1 mm / 2 deg on the
+    benchmark). Slow frames then cost ``min_iterations`` passes and only fast
+    or badly started ones the full count (the live cascade, docs/live.md).
+    """
+
+    min_iterations: int = 2
+    translation_m: float = 0.001
+    rotation_rad: float = float(rad_from_deg(0.5))
+
+
 def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation, T: np.ndarray,
-                       iterations: int) -> np.ndarray:
-    """Apply the frame net ``iterations`` times (Garon et al. use 3)."""
-    for _ in range(iterations):
+                       iterations: int, early_exit: EarlyExit | None = None) -> np.ndarray:
+    """Apply the frame net up to ``iterations`` times (Garon et al. use 3), fewer as ``early_exit`` allows."""
+    for k in range(iterations):
         t_d, r_d = predictor.predict(observation.rgb, observation.depth, T)
         T = apply_delta(T, t_d, r_d)
+        if (early_exit is not None and k + 1 >= early_exit.min_iterations
+                and np.linalg.norm(t_d) < early_exit.translation_m and np.linalg.norm(r_d) < early_exit.rotation_rad):
+            break
     return T
 
 
@@ -159,15 +181,16 @@ class CascadeTracker(_PoseTracker):
     name = "cascade"
 
     def __init__(self, event_predictor: EventDeltaPredictor, frame_predictor: FrameDeltaPredictor, rgb_camera,
-                 T_event_rgb: np.ndarray, *, iterations: int = 3):
+                 T_event_rgb: np.ndarray, *, iterations: int = 3, early_exit: EarlyExit | None = None):
         super().__init__(rgb_camera)
         self.event_predictor = event_predictor
         self.frame_predictor = frame_predictor
         self.T_event_rgb = np.asarray(T_event_rgb, dtype=np.float64)
         self.iterations = iterations
+        self.early_exit = early_exit
 
     def step(self, observation: Observation) -> np.ndarray:
         T = event_step(self.event_predictor, observation, self.T_rgb_obj, self.T_event_rgb)
         if observation.rgb is not None and observation.depth is not None and object_in_view(self.rgb_camera, T):
-            T = refine_with_frames(self.frame_predictor, observation, T, self.iterations)
+            T = refine_with_frames(self.frame_predictor, observation, T, self.iterations, self.early_exit)
         return self._accept(T)
