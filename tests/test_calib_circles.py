@@ -220,3 +220,15 @@ def test_simulate_cli_draws_the_chosen_target(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rgbde.cli.main", "simulate", "calibration", "--target", "hexagons",
                         "--out", str(tmp_path / "T")], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--target" in r.stderr
+
+
+def test_the_rig_adjustment_tries_the_turned_order_exactly_where_the_layout_allows_it():
+    """Reversed point order is the board turned 180 deg for chessboards, symmetric grids and even-row acircles."""
+    from rgbde.calib.boards import Chessboard, CircleGrid
+    from rgbde.calib.extrinsics import turn_is_a_symmetry
+
+    assert turn_is_a_symmetry(Chessboard(6, 4, 0.03))
+    assert turn_is_a_symmetry(CircleGrid(6, 4, 0.03))
+    assert turn_is_a_symmetry(CircleGrid(4, 6, 0.03, asymmetric=True))
+    assert not turn_is_a_symmetry(CircleGrid(4, 7, 0.03, asymmetric=True))
+    assert not turn_is_a_symmetry(None)

@@ -20,7 +20,7 @@ import numpy as np
 
 from rgbde.calib.intrinsics import MIN_VIEWS
 from rgbde.calib.pnp import board_pose, residuals_px, rms_px
-from rgbde.calib.targets import Chessboard, Observation, Target
+from rgbde.calib.targets import Observation, Target
 from rgbde.errors import InputError
 from rgbde.geometry import (
     CameraModel,
@@ -111,11 +111,25 @@ def _pose_gap(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
     return float(rotation_angle(A[:3, :3].T @ B[:3, :3])), float(np.linalg.norm(A[:3, 3] - B[:3, 3]))
 
 
+def turn_is_a_symmetry(target: Target | None) -> bool:
+    """Whether the target's points, read in reverse order, are the board turned by 180 deg about its centre.
+
+    Then a detector may order them from either end (chessboards, symmetric circle
+    grids, asymmetric grids with an even number of rows); otherwise the order is
+    unambiguous (an asymmetric grid with an odd number of rows).
+    """
+    ids = getattr(target, "rotated_ids", None)
+    if ids is None:
+        return False
+    p = target.object_points()
+    return bool(np.allclose(p[ids()], 2.0 * p.mean(axis=0) - p, atol=1e-9))
+
+
 def _relabelings(obs: Observation, target: Target | None) -> list[tuple[str, Observation]]:
-    """The observation as detected, and with its corner order turned by 180 deg (a chessboard
-    detector may order the corners from either end of the board)."""
+    """The observation as detected, and with its point order turned by 180 deg where the board's layout
+    allows it (``turn_is_a_symmetry``: a detector may then order the points from either end)."""
     out = [("as detected", obs)]
-    if isinstance(target, Chessboard) and obs.n == target.n_corners:
+    if turn_is_a_symmetry(target) and obs.n == target.n_corners:
         ids = target.rotated_ids()[obs.ids]
         out.append(("turned 180 deg", obs.with_ids(ids, target.object_points()[ids])))
     return out
