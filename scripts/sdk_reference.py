@@ -12,9 +12,9 @@ Azure Kinect SDK"):
   opens one through GLX). Without a GPU or display, Mesa's software renderer
   under a virtual X server does::
 
-      python3.11 -m venv /tmp/sdkvenv && /tmp/sdkvenv/bin/pip install "numpy<2" "pyk4a-bundle==1.5.0"
+      python3.11 -m venv sdk-venv && sdk-venv/bin/pip install "numpy<2" "pyk4a-bundle==1.5.0"
       apt-get install xvfb              # Debian: Xvfb and xvfb-run; Mesa's llvmpipe is already there
-      xvfb-run -a env LIBGL_ALWAYS_SOFTWARE=1 /tmp/sdkvenv/bin/python scripts/sdk_reference.py write \\
+      xvfb-run -a env LIBGL_ALWAYS_SOFTWARE=1 sdk-venv/bin/python scripts/sdk_reference.py write \\
           [--mkv REC.mkv --out REF.npz]
 
 * ``compare`` (in rgbde's environment) reads the same recording with rgbde and

@@ -19,8 +19,8 @@ with the share of frames whose correction was kept, ``..._accepted``).
 Live (``rgbde track --live``, docs/live.md): ``live_cascade_ms`` is the
 median step of the live cascade (``cascade-live``: the event net's single
 view, 2 RGB-D iterations and a third where the second still moved the pose)
-through the streaming
-tracker with ``--protocol continuous`` (every frame, as fast as it goes),
+through the streaming tracker with ``--protocol continuous`` (every frame, as
+fast as it goes),
 ``live_reference_cascade_ms`` the same for the reference cascade, and
 ``live_latency_p90_ms`` the 90th percentile of arrival -> pose when the same
 sequence is replayed at its recorded rate (a producer thread, newest frame
@@ -40,7 +40,7 @@ import numpy as np
 
 from rgbde.bench.timing import median_ms
 from rgbde.geometry.conventions import mm_from_m, ms_from_s
-from rgbde.track.factory import LIVE_EVENT_TEST_TIME, LIVE_RGBD_ITERATIONS, live_early_exit
+from rgbde.track.factory import LIVE_EARLY_EXIT, LIVE_EVENT_TEST_TIME, LIVE_RGBD_ITERATIONS
 
 
 class _InMemory:
@@ -167,7 +167,7 @@ def _live_times(mem) -> dict:
     def step_ms(tracker) -> float:
         return float(np.median(replay(tracker, mem, continuous=True).latency_ms[2:]))
 
-    live = {"test_time": LIVE_EVENT_TEST_TIME, "iterations": LIVE_RGBD_ITERATIONS, "early_exit": live_early_exit()}
+    live = {"test_time": LIVE_EVENT_TEST_TIME, "iterations": LIVE_RGBD_ITERATIONS, "early_exit": LIVE_EARLY_EXIT}
     out = {"live_cascade_ms": step_ms(cascade(**live)), "live_reference_cascade_ms": step_ms(cascade())}
     rt = replay(cascade(**live), mem, realtime=True, continuous=True)
     out["live_latency_p90_ms"] = float(np.percentile(rt.latency_ms[1:], 90)) if len(rt.latency_ms) > 1 else None

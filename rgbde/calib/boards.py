@@ -55,6 +55,17 @@ class _PointGrid:
         """OpenCV's ``patternSize``: (points per row, rows)."""
         return (self.cols, self.rows)
 
+    def _store_grid(self, *, too_small: str, min_points: int, spacing: str) -> None:
+        """Check ``cols``, ``rows`` (at least 2 each and ``min_points`` in all) and ``square_m`` (> 0), and store
+        them as int / float; ``too_small`` and ``spacing`` name what a refusal reports (flags ``board``, ``square``)."""
+        if int(self.cols) < 2 or int(self.rows) < 2 or int(self.cols) * int(self.rows) < min_points:
+            raise InputError("board", f"{too_small}, got {self.cols}x{self.rows}")
+        if not float(self.square_m) > 0:
+            raise InputError("square", f"{spacing} must be positive [m], got {self.square_m}")
+        object.__setattr__(self, "cols", int(self.cols))
+        object.__setattr__(self, "rows", int(self.rows))
+        object.__setattr__(self, "square_m", float(self.square_m))
+
     def rotated_ids(self) -> np.ndarray:
         """Point ids after a 180 deg turn of the board (the ambiguity of symmetric boards)."""
         return np.arange(self.n_corners)[::-1].copy()
@@ -75,13 +86,7 @@ class Chessboard(_PointGrid):
     square_m: float
 
     def __post_init__(self):
-        if int(self.cols) < 2 or int(self.rows) < 2:
-            raise InputError("board", f"a chessboard needs at least 2x2 inner corners, got {self.cols}x{self.rows}")
-        if not float(self.square_m) > 0:
-            raise InputError("square", f"square size must be positive [m], got {self.square_m}")
-        object.__setattr__(self, "cols", int(self.cols))
-        object.__setattr__(self, "rows", int(self.rows))
-        object.__setattr__(self, "square_m", float(self.square_m))
+        self._store_grid(too_small="a chessboard needs at least 2x2 inner corners", min_points=4, spacing="square size")
 
     @property
     def symmetric(self) -> bool:
@@ -181,13 +186,8 @@ class CircleGrid(_PointGrid):
     radius_m: float | None = None
 
     def __post_init__(self):
-        if int(self.cols) < 2 or int(self.rows) < 2 or int(self.cols) * int(self.rows) < 6:
-            raise InputError("board", f"a circle grid needs at least 2x2 circles and 6 in all, got {self.cols}x{self.rows}")
-        if not float(self.square_m) > 0:
-            raise InputError("square", f"circle spacing must be positive [m], got {self.square_m}")
-        object.__setattr__(self, "cols", int(self.cols))
-        object.__setattr__(self, "rows", int(self.rows))
-        object.__setattr__(self, "square_m", float(self.square_m))
+        self._store_grid(too_small="a circle grid needs at least 2x2 circles and 6 in all", min_points=6,
+                         spacing="circle spacing")
         object.__setattr__(self, "asymmetric", bool(self.asymmetric))
         r = 0.25 * self.nearest_m if self.radius_m is None else float(self.radius_m)
         if not 0 < r < 0.5 * self.nearest_m:

@@ -20,7 +20,7 @@ import numpy as np
 
 from rgbde.calib.intrinsics import MIN_VIEWS
 from rgbde.calib.pnp import board_pose, residuals_px, rms_px
-from rgbde.calib.targets import Observation, Target
+from rgbde.calib.targets import Chessboard, CircleGrid, Observation, Target
 from rgbde.errors import InputError
 from rgbde.geometry import (
     CameraModel,
@@ -112,17 +112,13 @@ def _pose_gap(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
 
 
 def turn_is_a_symmetry(target: Target | None) -> bool:
-    """Whether the target's points, read in reverse order, are the board turned by 180 deg about its centre.
+    """Whether a detector may order the target's points from either end (read reversed: the board turned 180 deg).
 
-    Then a detector may order them from either end (chessboards, symmetric circle
-    grids, asymmetric grids with an even number of rows); otherwise the order is
-    unambiguous (an asymmetric grid with an odd number of rows).
+    Every chessboard (the detector does not tell its ends apart), and a circle
+    grid whose layout maps onto itself when turned (``CircleGrid.symmetric``:
+    symmetric grids, asymmetric ones with an even number of rows).
     """
-    ids = getattr(target, "rotated_ids", None)
-    if ids is None:
-        return False
-    p = target.object_points()
-    return bool(np.allclose(p[ids()], 2.0 * p.mean(axis=0) - p, atol=1e-9))
+    return isinstance(target, Chessboard) or (isinstance(target, CircleGrid) and target.symmetric)
 
 
 def _relabelings(obs: Observation, target: Target | None) -> list[tuple[str, Observation]]:

@@ -16,24 +16,15 @@ from __future__ import annotations
 
 from rgbde.errors import InputError
 from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
+from rgbde.track.learned import EarlyExit
 
 TRACKERS = ("frame", "event", "cascade", "cascade-live", "icp", "frame+icp", "cascade+icp")
 
 #: The live cascade's event-net view averaging and RGB-D iterations (the reference cascade: the file's mode, 3).
 LIVE_EVENT_TEST_TIME = "none"
 LIVE_RGBD_ITERATIONS = 3
-#: ... of which the third runs only where the second still moved the pose (docs/live.md, "Speed").
-LIVE_EARLY_EXIT_SETTINGS = {"min_iterations": 2, "translation_m": 0.003, "rotation_deg": 2.0}
-
-
-def live_early_exit():
-    """The live cascade's ``rgbde.track.learned.EarlyExit`` (``LIVE_EARLY_EXIT_SETTINGS``)."""
-    from rgbde.geometry.conventions import rad_from_deg
-    from rgbde.track.learned import EarlyExit
-
-    cfg = LIVE_EARLY_EXIT_SETTINGS
-    return EarlyExit(min_iterations=cfg["min_iterations"], translation_m=cfg["translation_m"],
-                     rotation_rad=float(rad_from_deg(cfg["rotation_deg"])))
+#: ... of which the third runs only where the second still moved the pose by 3 mm or 2 deg (docs/live.md, "Speed").
+LIVE_EARLY_EXIT = EarlyExit()
 
 
 def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DEFAULT_BACKEND,
@@ -90,7 +81,7 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
             tracker = CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
                                      seq.rgb_camera, seq.T_event_rgb,
                                      iterations=LIVE_RGBD_ITERATIONS if live else 3,
-                                     early_exit=live_early_exit() if live else None)
+                                     early_exit=LIVE_EARLY_EXIT if live else None)
             tracker.name = name
             return tracker
 

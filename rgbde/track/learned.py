@@ -77,16 +77,17 @@ class EarlyExit:
     """Stop the RGB-D iterations once they have converged.
 
     After ``min_iterations`` passes, a pass whose delta is below both
-    ``translation_m`` and ``rotation_rad`` ends the refinement: the net has
-    nothing left to correct that it can see, and a further pass would move the
-    pose by less than the net's own per-frame error (about 1 mm / 2 deg on the
-    benchmark). Slow frames then cost ``min_iterations`` passes and only fast
-    or badly started ones the full count (the live cascade, docs/live.md).
+    ``translation_m`` and ``rotation_rad`` ends the refinement: a further pass
+    would move the pose by about the net's own per-frame error. Slow frames then
+    cost ``min_iterations`` passes and only fast or badly started ones the full
+    count. The defaults are the live cascade's (docs/live.md, "Speed": on the
+    ten clean benchmark sequences 0 / 6 / 27 failures against the full three
+    passes' 0 / 6 / 26, 2.45 passes per frame at 10 fps).
     """
 
     min_iterations: int = 2
-    translation_m: float = 0.001
-    rotation_rad: float = float(rad_from_deg(0.5))
+    translation_m: float = 0.003
+    rotation_rad: float = float(rad_from_deg(2.0))
 
 
 def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation, T: np.ndarray,
