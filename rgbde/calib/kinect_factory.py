@@ -21,6 +21,17 @@ moving the origin to the centre of the top-left pixel (our convention).
 ``Rt`` of a camera maps depth-camera points into that camera, so the colour
 camera's ``Rt`` is ``T_rgb_depth``. Everything is converted here, at the
 boundary: lengths in metres, rotations as matrices.
+
+Writing is the inverse (``factory_calibration_from_cameras`` and
+``kinect_calibration_json``): a camera in a mode (known by its image size)
+becomes the normalised sensor entry that ``mode_camera`` reads back, and the
+text holds what the SDK's parser (``calibration.c``,
+``calibration_create_from_raw``) looks up: each camera by its ``Location``
+(``..._CameraLocationD0``, ``..._PV0``) with ``ModelParameterCount``,
+``ModelType``, ``Rt``, ``SensorWidth``/``SensorHeight`` and ``MetricRadius``,
+and the two ``InertialSensors`` (``SensorType`` gyroscope and accelerometer)
+with every field it reads. The file's translations are metres, as rgbde's (the
+SDK turns them into millimetres when it loads them), so nothing is converted.
 """
 
 from __future__ import annotations
@@ -33,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from rgbde.errors import InputError
-from rgbde.geometry import CameraModel, make_pose
+from rgbde.geometry import CameraModel, make_pose, validate_pose
 
 #: Colour modes: name -> (binned sensor resolution (W, H), crop offset (x, y), output (W, H)).
 COLOR_MODES = {
@@ -56,6 +67,14 @@ _ALIASES = {"nfov": "nfov_unbinned", "wfov": "wfov_2x2binned", "nfov_binned": "n
             "wfov_binned": "wfov_2x2binned", "k4a_depth_mode_nfov_unbinned": "nfov_unbinned"}
 
 _PURPOSE = {"depth": "CALIBRATION_CameraPurposeDepth", "color": "CALIBRATION_CameraPurposePhotoVideo"}
+#: Where the SDK's parser looks a camera up (its ``Location``), by our name of it.
+_LOCATION = {"depth": "CALIBRATION_CameraLocationD0", "color": "CALIBRATION_CameraLocationPV0"}
+#: The lens model of every Azure Kinect camera: OpenCV's rational model with the parameters in the SDK's order.
+BROWN_CONRADY = "CALIBRATION_LensDistortionModelBrownConrady"
+#: Native sensor resolutions (W, H): the colour camera's 4:3 sensor and the depth camera's.
+COLOR_SENSOR_SIZE, DEPTH_SENSOR_SIZE = (4096, 3072), (1024, 1024)
+#: Parameters of a camera entry (``ModelParameterCount``).
+N_MODEL_PARAMETERS = 14
 
 
 @dataclass(frozen=True)
@@ -224,12 +243,161 @@ def _json_in_mkv(raw: bytes, path: Path) -> str:
     raise InputError(path, "calibration attachment is truncated")
 
 
+# --------------------------------------------------------------------------- writing
+
+
+def _rigid(T, where: str) -> np.ndarray:
+    """A float64 copy of ``T``, a (4, 4) rigid transform; ``InputError`` naming ``where`` otherwise."""
+    T = np.array(T, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise InputError(where, f"must be a (4, 4) transform, got shape {T.shape}")
+    return validate_pose(T, where)
+
+
+def _mode_of(camera: CameraModel, modes: dict, where: str) -> tuple:
+    """The capture mode whose output size is ``camera``'s (modes of one size crop and bin alike)."""
+    for mode in modes.values():
+        if tuple(mode[2]) == camera.size:
+            return mode
+    sizes = sorted({f"{w}x{h}" for _, _, (w, h) in modes.values()}, key=lambda s: int(s.split("x")[0]))
+    raise InputError(where, f"a {camera.width}x{camera.height} camera is no Azure Kinect mode; the factory "
+                            f"calibration describes the sensor in its modes' sizes {sizes}")
+
+
+def sensor_camera(camera: CameraModel, mode: tuple, *, purpose: str, sensor_size: tuple[int, int],
+                  T_cam_depth: np.ndarray, metric_radius: float = 0.0) -> RawCamera:
+    """The factory entry whose camera in capture ``mode`` is ``camera``: the inverse of ``mode_camera``.
+
+    Args:
+        camera: the camera in the mode (its size is the mode's output size); any of rgbde's distortion models
+            (each is a special case of the rational model the file holds).
+        mode: (binned sensor resolution (W, H), crop offset (x, y), output (W, H)), as in ``COLOR_MODES``.
+        T_cam_depth: (4, 4) depth-camera points -> this camera's points [m] (identity for the depth camera).
+        metric_radius: the radius of valid projection in normalised coordinates; 0 = not estimated (the SDK then
+            takes 1.7, about 120 deg).
+    """
+    (wb, hb), (ox, oy), _ = mode
+    k1, k2, p1, p2, k3, k4, k5, k6 = np.pad(camera.opencv_distortion(), (0, 8))[:8]
+    params = np.array([(camera.cx + 0.5 + ox) / wb, (camera.cy + 0.5 + oy) / hb, camera.fx / wb, camera.fy / hb,
+                       k1, k2, k3, k4, k5, k6, 0.0, 0.0, p2, p1], dtype=np.float64)
+    return RawCamera(purpose, tuple(sensor_size), params, BROWN_CONRADY, float(metric_radius),
+                     np.array(T_cam_depth, dtype=np.float64))
+
+
+def factory_calibration_from_cameras(rgb_camera: CameraModel, depth_camera: CameraModel, T_rgb_depth: np.ndarray,
+                                     *, serial: str = "", source: str = "rgbde") -> KinectFactoryCalibration:
+    """The factory calibration of a Kinect whose cameras, in their modes, are ``rgb_camera`` and ``depth_camera``.
+
+    Args:
+        rgb_camera: the colour camera in a colour mode (1280x720 for 720p, ... 4096x3072); written as the 4:3
+            sensor (4096x3072), so every colour mode reads back from it.
+        depth_camera: the depth/IR camera in a depth mode (640x576 NFOV unbinned, 320x288, 1024x1024, 512x512).
+        T_rgb_depth: (4, 4) depth-camera points -> colour-camera points [m], rigid.
+        serial: the device's serial number (``Metadata.SerialId``).
+
+    ``color_camera(mode)`` / ``depth_camera(mode)`` of the result give the cameras back (as the rational model;
+    to float precision) and ``T_rgb_depth`` the transform. A size that is no Kinect mode, or a transform that is
+    not rigid, is an ``InputError`` naming the argument.
+
+    Example:
+        >>> from rgbde.rig import default_depth_camera, default_rgb_camera, default_T_rgb_depth
+        >>> cal = factory_calibration_from_cameras(default_rgb_camera(), default_depth_camera(), default_T_rgb_depth())
+        >>> round(cal.color_camera("720p").fx, 6), cal.color_camera("1080p").size
+        (611.8, (1920, 1080))
+    """
+    T_rgb_depth = _rigid(T_rgb_depth, "T_rgb_depth")
+    depth = sensor_camera(depth_camera, _mode_of(depth_camera, DEPTH_MODES, "depth_camera"),
+                          purpose=_PURPOSE["depth"], sensor_size=DEPTH_SENSOR_SIZE, T_cam_depth=np.eye(4))
+    color = sensor_camera(rgb_camera, _mode_of(rgb_camera, COLOR_MODES, "rgb_camera"), purpose=_PURPOSE["color"],
+                          sensor_size=COLOR_SENSOR_SIZE, T_cam_depth=T_rgb_depth)
+    return KinectFactoryCalibration(depth, color, source, str(serial))
+
+
+def _rt_data(T: np.ndarray) -> dict:
+    """``Rt`` of a transform: the rotation row-major, the translation in metres (the file's unit and ours)."""
+    return {"Rotation": [float(x) for x in T[:3, :3].ravel()], "Translation": [float(x) for x in T[:3, 3]]}
+
+
+def _camera_data(raw: RawCamera, key: str, where: str) -> dict:
+    where = f"{where}: {_PURPOSE[key]}"
+    params = np.asarray(raw.params, dtype=np.float64)
+    if params.shape != (N_MODEL_PARAMETERS,):
+        raise InputError(where, f"intrinsics have {params.size} parameters, expected {N_MODEL_PARAMETERS} "
+                                "(cx, cy, fx, fy, k1..k6, codx, cody, p2, p1)")
+    if raw.model_type not in ("", BROWN_CONRADY):
+        raise InputError(where, f"lens model {raw.model_type!r} cannot be written; the Azure Kinect's is "
+                                f"{BROWN_CONRADY}")
+    if not np.all(np.isfinite(params)) or not np.isfinite(raw.metric_radius) or raw.metric_radius < 0:
+        raise InputError(where, f"intrinsics must be finite (and MetricRadius >= 0), got {params.tolist()}, "
+                                f"{raw.metric_radius}")
+    if params[10] != 0 or params[11] != 0:
+        raise InputError(where, f"a centre of distortion (codx, cody) = ({params[10]}, {params[11]}) is not "
+                                "Brown-Conrady's (only Rational6KT devices have one)")
+    width, height = (int(n) for n in raw.sensor_size)
+    if width <= 0 or height <= 0:
+        raise InputError(where, f"sensor size must be positive, got {width}x{height}")
+    T = _rigid(raw.T_cam_depth, f"{where}: T_cam_depth")
+    return {"Intrinsics": {"ModelParameterCount": N_MODEL_PARAMETERS, "ModelParameters": params.tolist(),
+                           "ModelType": BROWN_CONRADY},
+            "Location": _LOCATION[key], "Purpose": _PURPOSE[key], "MetricRadius": float(raw.metric_radius),
+            "Rt": _rt_data(T), "SensorHeight": height, "SensorWidth": width}
+
+
+#: The two inertial sensors the SDK's parser needs (by ``SensorType``), with the ``ModelTypeMask`` the Azure
+#: Kinect's factory files give them, and their temperature range [deg C] (tests/data/kinect/pyk4a_calibration.json).
+_INERTIAL_SENSORS = (("CALIBRATION_InertialSensorType_Gyro", 16), ("CALIBRATION_InertialSensorType_Accelerometer", 56))
+_IMU_TEMPERATURE_BOUNDS_C = [5.0, 60.0]
+
+
+def _ideal_inertial_sensor(sensor_type: str, model_type_mask: int, T_imu_depth: np.ndarray) -> dict:
+    """An inertial sensor without bias, scale error or noise, in the layout the SDK reads: per axis a cubic
+    temperature model (4 coefficients, constant first) of the bias and of each entry of the 3x3 mixing matrix."""
+    mixing = np.zeros((9, 4))
+    mixing[[0, 4, 8], 0] = 1.0  # the identity, at every temperature
+    return {"BiasTemperatureModel": [0.0] * 12, "BiasUncertainty": [0.0] * 3,
+            "Id": "CALIBRATION_InertialSensorId_LSM6DSM", "MixingMatrixTemperatureModel": mixing.ravel().tolist(),
+            "ModelTypeMask": model_type_mask, "Noise": [0.0] * 6, "Rt": _rt_data(T_imu_depth),
+            "SecondOrderScaling": [0.0] * 9, "SensorType": sensor_type,
+            "TemperatureBounds": list(_IMU_TEMPERATURE_BOUNDS_C), "TemperatureC": 0.0}
+
+
+def kinect_calibration_data(cal: KinectFactoryCalibration, *, T_imu_depth: np.ndarray | None = None) -> dict:
+    """The ``calibration.json`` object of ``cal``: the inverse of ``parse_kinect_calibration``.
+
+    Both cameras as stored (a 16:9 colour entry stays one); the inertial sensors ideal (no bias, unit scale,
+    no noise; ``KinectFactoryCalibration`` does not keep a device's), mounted at ``T_imu_depth`` (4, 4)
+    depth-camera points -> IMU points [m], identity when None. ``InputError`` naming the camera for what the
+    format cannot hold: not 14 parameters, another lens model, a centre of distortion, non-finite numbers, a
+    transform that is not rigid.
+    """
+    T_imu_depth = np.eye(4) if T_imu_depth is None else _rigid(T_imu_depth, "T_imu_depth")
+    cameras = [_camera_data(cal.depth, "depth", cal.source), _camera_data(cal.color, "color", cal.source)]
+    return {"CalibrationInformation": {
+        "Cameras": cameras,
+        "InertialSensors": [_ideal_inertial_sensor(t, mask, T_imu_depth) for t, mask in _INERTIAL_SENSORS],
+        "Metadata": {"SerialId": str(cal.serial), "Notes": "written by rgbde"},
+    }}
+
+
+def kinect_calibration_json(cal: KinectFactoryCalibration, *, T_imu_depth: np.ndarray | None = None) -> bytes:
+    """The ``calibration.json`` text of ``cal`` (UTF-8), as the Kinect recorder attaches it to an ``.mkv``;
+    ``kinect_calibration_data`` says what it holds. Numbers are written exactly (shortest round-trip repr)."""
+    return json.dumps(kinect_calibration_data(cal, T_imu_depth=T_imu_depth), indent=2).encode("utf-8")
+
+
 __all__ = [
+    "BROWN_CONRADY",
     "COLOR_MODES",
+    "COLOR_SENSOR_SIZE",
     "DEPTH_MODES",
+    "DEPTH_SENSOR_SIZE",
     "KinectFactoryCalibration",
     "RawCamera",
+    "factory_calibration_from_cameras",
+    "kinect_calibration_data",
+    "kinect_calibration_json",
     "load_kinect_calibration",
     "mode_camera",
     "parse_kinect_calibration",
+    "sensor_camera",
 ]

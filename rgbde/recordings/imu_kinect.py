@@ -8,13 +8,16 @@ format. Here the samples become the container the IMU sync uses
 Kinect **device clock** [us], angular velocity [rad/s], acceleration [m/s^2].
 
 ``write_kinect_mkv`` writes what ``simulate calibration`` needs: a COLOR track
-(MJPG) and an IMU track from arrays, through rgbde's one Matroska writer
-(``rgbde.recordings.mkv_write.K4aMkvWriter``), so the file is laid out as
-libk4arecord lays out its recordings and the SDK's playback opens it.
+(MJPG) and an IMU track from arrays, and the factory calibration as the
+``calibration.json`` attachment (``rgbde.calib.kinect_factory.kinect_calibration_json``),
+through rgbde's one Matroska writer (``rgbde.recordings.mkv_write.K4aMkvWriter``),
+so the file is laid out as libk4arecord lays out its recordings and the SDK's
+playback opens it.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -55,8 +58,26 @@ def _check_imu(path: Path, imu_t_us, gyro_rad_s, acc_m_s2) -> tuple[np.ndarray, 
     return t.astype(np.int64), gyro, acc
 
 
+def _check_calibration(path: Path, calibration_json) -> None:
+    """``InputError`` naming ``path`` unless ``calibration_json`` is ``calibration.json`` text rgbde's parser reads."""
+    from rgbde.calib.kinect_factory import parse_kinect_calibration
+
+    if not isinstance(calibration_json, (bytes, bytearray)):
+        raise InputError(path, f"calibration_json must be the calibration.json text as bytes, got "
+                               f"{type(calibration_json).__name__}")
+    try:
+        data = json.loads(bytes(calibration_json).decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(path, f"calibration_json is not JSON text ({exc})") from None
+    try:
+        parse_kinect_calibration(data, source="calibration_json")
+    except InputError as exc:
+        raise InputError(path, str(exc)) from None
+
+
 def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndarray, gyro_rad_s: np.ndarray,
-                     acc_m_s2: np.ndarray, start_offset_us: int = 0, imu_block: int = 8) -> Path:
+                     acc_m_s2: np.ndarray, start_offset_us: int = 0, imu_block: int = 8,
+                     calibration_json: bytes | None = None) -> Path:
     """A Kinect recording ``.mkv`` with COLOR and IMU tracks, as libk4arecord writes one; returns ``path``.
 
     Args:
@@ -70,6 +91,9 @@ def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndar
             device times minus it and must not be negative.
         imu_block: samples per IMU block (laced, at most ``MAX_LACED_FRAMES``), each block at its first
             sample's time, lasting until the next block's.
+        calibration_json: the device's ``calibration.json`` text, attached as libk4arecord attaches it (tag
+            ``K4A_CALIBRATION_FILE``), where the SDK's ``k4a_playback_get_calibration`` and rgbde's
+            ``KinectRecording.calibration`` find it; checked by rgbde's parser first. None: no calibration.
 
     The file is written atomically (a temporary sibling renamed at the end). Bad input is an ``InputError``
     naming ``path``.
@@ -79,7 +103,8 @@ def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndar
     from rgbde import __version__
     from rgbde.io.atomic import atomic_write_path
     from rgbde.recordings.mkv import _IMU_RAW
-    from rgbde.recordings.mkv_write import FRAME_PERIOD_NS, MAX_LACED_FRAMES, K4aMkvWriter, K4aTrack, new_uid
+    from rgbde.recordings.mkv_write import (FRAME_PERIOD_NS, MAX_LACED_FRAMES, K4aAttachment, K4aMkvWriter,
+                                            K4aTrack, new_uid)
 
     path = Path(path)
     if not frames:
@@ -91,6 +116,8 @@ def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndar
     if not 1 <= int(imu_block) <= MAX_LACED_FRAMES:
         raise InputError(path, f"imu_block is {imu_block}; an IMU block holds 1 to {MAX_LACED_FRAMES} samples")
     imu_t_us, gyro_rad_s, acc_m_s2 = _check_imu(path, imu_t_us, gyro_rad_s, acc_m_s2)
+    if calibration_json is not None:
+        _check_calibration(path, calibration_json)
     start = int(start_offset_us)
     h, w = shape[:2]
 
@@ -115,10 +142,14 @@ def write_kinect_mkv(path: str | os.PathLike, *, frames: list, imu_t_us: np.ndar
     blocks.sort(key=lambda b: (b[0], b[1]))
 
     colour_uid = new_uid()
+    imu_uid = new_uid({colour_uid})
     tracks = [K4aTrack("COLOR", colour_uid, "MJPG", w, h, FRAME_PERIOD_NS[30], f"MJPG_{h}P"),
-              K4aTrack("IMU", new_uid({colour_uid}), mode="ON")]
+              K4aTrack("IMU", imu_uid, mode="ON")]
+    attachments = [] if calibration_json is None else [
+        K4aAttachment("calibration.json", bytes(calibration_json), new_uid({colour_uid, imu_uid}),
+                      tag=("K4A_CALIBRATION_FILE", "calibration.json"))]
     with atomic_write_path(path) as tmp, K4aMkvWriter(
-            tmp, tracks, tags=[("K4A_START_OFFSET_NS", str(int(ns_from_us(start))))],
+            tmp, tracks, tags=[("K4A_START_OFFSET_NS", str(int(ns_from_us(start))))], attachments=attachments,
             title="rgbde simulate calibration", writing_app=f"rgbde-{__version__}") as out:
         for t, kind, data, duration in blocks:
             out.write("IMU" if kind else "COLOR", t, data, duration)

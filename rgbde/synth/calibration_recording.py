@@ -7,7 +7,10 @@
   gyroscope [deg/s], DV's units), all on the **DAVIS clock**;
 - ``kinect.mkv``: a Kinect-like Matroska file with a COLOR track (MJPEG, one frame
   per view) and an IMU track (k4arecorder's 40-byte samples: m/s^2, rad/s, ns) on
-  the **Kinect device clock**;
+  the **Kinect device clock**, and the simulated Kinect's factory calibration
+  attached as ``calibration.json`` (its colour camera in 720p, of which the COLOR
+  track is the image scaled by ``rgb_scale``, its depth camera in NFOV unbinned
+  and ``T_rgb_depth``, as in the truth; ideal IMUs mounted as the depth camera);
 - ``rgb/view000.png``, ``ir/view000.png``, ``aps/view000.png``: the colour (grey),
   Kinect IR and APS images of every view (rendered with the board lit), numbered by
   view so ``calibrate rig`` pairs them;
@@ -387,6 +390,7 @@ def simulate_calibration(out: str | Path, config: CalibrationRecordingConfig, *,
     """Write the recording of ``config`` into the folder ``out`` (created; see the module docstring); return the truth."""
     import cv2
 
+    from rgbde.calib.kinect_factory import factory_calibration_from_cameras, kinect_calibration_json
     from rgbde.events import EventSimulator
     from rgbde.events.noise import noise_events
     from rgbde.recordings.imu_kinect import write_kinect_mkv
@@ -489,8 +493,11 @@ def simulate_calibration(out: str | Path, config: CalibrationRecordingConfig, *,
                                      R_sensor_kinect=R_davis_kinect)
     colour = [cv2.cvtColor(cv2.imread(str(out / "rgb" / f"view{v:03d}.png"), cv2.IMREAD_GRAYSCALE),
                            cv2.COLOR_GRAY2RGB) for v in range(len(poses))]
+    # the factory calibration of the simulated Kinect: the colour camera in 720p (the track's camera is it scaled by
+    # rgb_scale, which is no Kinect mode) and the depth camera, as rendered; the rig has no serial number
+    factory = factory_calibration_from_cameras(cams["rgb"], cameras["depth"], T_cam_depth["rgb"])
     write_kinect_mkv(out / "kinect.mkv", frames=list(zip(frame_t_kinect, colour)), imu_t_us=k_t, gyro_rad_s=k_gyro,
-                     acc_m_s2=k_acc)
+                     acc_m_s2=k_acc, calibration_json=kinect_calibration_json(factory))
     write_davis_aedat4(out / "events.aedat4", ev, ev_cam.size, aps, d_t, d_gyro, d_acc)
 
     def cam_dict(cam):
