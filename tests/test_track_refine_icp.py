@@ -150,12 +150,14 @@ def test_tracker_names_through_the_factory(seq_path):
     from rgbde.track.factory import TRACKERS, tracker_factory
     from rgbde.track.learned import CascadeTracker, FrameTracker
 
-    assert {"frame+icp", "cascade+icp"} <= set(TRACKERS)
+    assert {"frame+icp", "cascade+icp", "cascade-dual+icp"} <= set(TRACKERS)
     with load_sequence(seq_path) as seq:
-        for name, inner in (("cascade+icp", CascadeTracker), ("frame+icp", FrameTracker)):
+        for name, inner in (("cascade+icp", CascadeTracker), ("frame+icp", FrameTracker),
+                            ("cascade-dual+icp", CascadeTracker)):
             tracker = tracker_factory(name, threads=1)(seq)
             assert isinstance(tracker, IcpRefinedTracker) and isinstance(tracker.tracker, inner)
             assert tracker.name == name
+        assert tracker.tracker.check is not None and tracker_factory("cascade", threads=1)(seq).check is None
     with pytest.raises(InputError, match="unknown tracker 'event\\+icp'"):
         tracker_factory("event+icp")
 

@@ -12,9 +12,11 @@ Every learned tracker is timed on the fast path (ONNX Runtime, the default:
 PyTorch: ``cascade_torch_ms``, ...), with its failures under the paper's
 protocol at 30 fps on the same frames and the largest pose difference between
 the paths with a reset to ground truth before every frame. ICP is the peer;
-``frame+icp`` and ``cascade+icp`` (the learned step, then a checked ICP
-correction) are timed on the fast path (``frame_icp_ms``, ``cascade_icp_ms``,
-with the share of frames whose correction was kept, ``..._accepted``).
+``cascade-dual`` (the RGB-D net also refines the previous pose; the depth
+check picks) and ``frame+icp`` and ``cascade+icp`` (the learned step, then a
+checked ICP correction) are timed on the fast path (``cascade_dual_ms``,
+``frame_icp_ms``, ``cascade_icp_ms``, with the share of frames whose
+correction was kept, ``..._accepted``).
 
 Live (``rgbde track --live``, docs/live.md): ``live_cascade_ms`` is the
 median step of the live cascade (``cascade-live``: the event net's single
@@ -123,9 +125,10 @@ def bench_track(repeats: int = 1, *, seconds: float = 1.0, seed: int = 7, backen
     jobs = [("icp", "onnx")]
     if learned:
         jobs = ([(n, b) for b in backends for n in ("event", "frame", "cascade")] + jobs
-                + [(n, "onnx") for n in ("frame+icp", "cascade+icp")])
+                + [(n, "onnx") for n in ("cascade-dual", "frame+icp", "cascade+icp")])
     for name, backend in jobs:
-        key = name.replace("+", "_") if backend == "onnx" or name == "icp" else f"{name}_{backend}"
+        key = name.replace("+", "_").replace("-", "_")
+        key = key if backend == "onnx" or name == "icp" else f"{key}_{backend}"
         factory = tracker_factory(name, backend=backend)
         times = []
         for _ in range(max(1, repeats)):

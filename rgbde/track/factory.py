@@ -1,5 +1,5 @@
-"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``, ``cascade-live``, ``frame+icp``,
-``cascade+icp``.
+"""Build trackers by name for a sequence: ``icp``, ``frame``, ``event``, ``cascade``, ``cascade-dual``, ``cascade-live``,
+and any learned one followed by ICP (``frame+icp``, ``cascade+icp``, ``cascade-dual+icp``).
 
 The learned trackers load the shipped weights (``rgbde/weights/``) or the ones
 given; each factory returns a fresh tracker for a sequence (its cameras and
@@ -9,7 +9,10 @@ by a checked ICP correction of its pose (``rgbde.track.refine``).
 net's single view (no test-time averaging) and 2 RGB-D iterations, a third
 only where the second still moved the pose by 3 mm or 2 deg (``LIVE_EARLY_EXIT``),
 for a step inside a camera's frame budget (docs/live.md gives its speed and
-its failures beside the cascade's).
+its failures beside the cascade's). ``cascade-dual`` is the cascade whose
+RGB-D net also refines the previous pose, keeping the refined pose the
+measured depth agrees with more (``rgbde.track.depth_check``; docs/tracking.md
+gives its failures on the realistic and clean benchmarks).
 """
 
 from __future__ import annotations
@@ -17,8 +20,12 @@ from __future__ import annotations
 from rgbde.errors import InputError
 from rgbde.track.backends import BACKENDS, DEFAULT_BACKEND
 from rgbde.track.learned import EarlyExit
+from rgbde.track.refine import ICP_SUFFIX
 
-TRACKERS = ("frame", "event", "cascade", "cascade-live", "icp", "frame+icp", "cascade+icp")
+#: The learned trackers; ``icp`` is the classical peer, ``NAME+icp`` a learned one followed by ICP.
+LEARNED = ("frame", "event", "cascade", "cascade-dual", "cascade-live")
+TRACKERS = ("frame", "event", "cascade", "cascade-dual", "cascade-live", "icp", "frame+icp", "cascade+icp",
+            "cascade-dual+icp")
 
 #: The live cascade's event-net view averaging and RGB-D iterations (the reference cascade: the file's mode, 3).
 LIVE_EVENT_TEST_TIME = "none"
@@ -46,8 +53,8 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
 
     weights = weights or {}
     obj = load_object(object_ref)  # early: a bad ref fails before any sequence is read
-    if name in ("frame+icp", "cascade+icp"):
-        from rgbde.track.refine import ICP_SUFFIX, IcpRefinedTracker
+    if name.endswith(ICP_SUFFIX) and name in TRACKERS:
+        from rgbde.track.refine import IcpRefinedTracker
 
         make_learned = tracker_factory(name.removesuffix(ICP_SUFFIX), weights=weights, backend=backend,
                                        threads=threads, object_ref=obj.ref)
@@ -63,7 +70,8 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
             return IcpTracker(obj.mesh, obj.diameter_m, seq.rgb_camera)
 
         return make_icp
-    if name in ("frame", "event", "cascade", "cascade-live"):
+    if name in LEARNED:
+        from rgbde.track.depth_check import DepthCheck
         from rgbde.track.learned import CascadeTracker, EventTracker, FrameTracker
         from rgbde.track.predictors import load_event_predictor, load_frame_predictor
 
@@ -78,10 +86,12 @@ def tracker_factory(name: str, *, weights: dict | None = None, backend: str = DE
                                       test_time=LIVE_EVENT_TEST_TIME if live else None)
             if name == "event":
                 return EventTracker(ev, seq.rgb_camera, seq.T_event_rgb)
-            tracker = CascadeTracker(ev, load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts),
-                                     seq.rgb_camera, seq.T_event_rgb,
+            fr = load_frame_predictor(weights.get("frame"), seq.rgb_camera, **opts)
+            check = (DepthCheck(obj.mesh, obj.diameter_m, seq.rgb_camera, renderer=fr.ctx.renderer)
+                     if name == "cascade-dual" else None)
+            tracker = CascadeTracker(ev, fr, seq.rgb_camera, seq.T_event_rgb,
                                      iterations=LIVE_RGBD_ITERATIONS if live else 3,
-                                     early_exit=LIVE_EARLY_EXIT if live else None)
+                                     early_exit=LIVE_EARLY_EXIT if live else None, check=check)
             tracker.name = name
             return tracker
 

@@ -11,7 +11,8 @@ are the paper's equations and nothing else:
 Deltas follow ``rgbde.geometry.delta`` (rotation about the object centre in
 camera axes, translation added in the camera frame). The cascade is the
 paper's eqs. 3-4: ``P'_t = (T^RGB_Event f_e(e)) P_{t-1}``, then
-``P_t = f_f(f_t, r(P'_t)) P'_t`` iterated.
+``P_t = f_f(f_t, r(P'_t)) P'_t`` iterated. The dual cascade (``check=``) also
+refines ``P_{t-1}`` and keeps the start the measured depth agrees with more.
 
 An event window longer than the net's (``--protocol continuous`` at 15 or
 10 fps: every event since the previous frame) is stepped through in
@@ -21,6 +22,7 @@ consecutive pieces of about the net's 33 ms (``event_pieces``, at most
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -177,21 +179,44 @@ class EventTracker(_PoseTracker):
 
 
 class CascadeTracker(_PoseTracker):
-    """RGB-D-E: the event delta first (brought into the RGB frame), then the frame net refines."""
+    """RGB-D-E: the event delta first (brought into the RGB frame), then the frame net refines.
+
+    With a ``check`` (``rgbde.track.depth_check.DepthCheck``: the dual
+    cascade, ``cascade-dual``) the frame net also refines the previous pose,
+    and the step keeps whichever of the two refined poses the measured depth
+    agrees with more (the event net's on a tie). ``starts`` counts which start
+    was kept (``"event"`` / ``"previous"``).
+    """
 
     name = "cascade"
 
     def __init__(self, event_predictor: EventDeltaPredictor, frame_predictor: FrameDeltaPredictor, rgb_camera,
-                 T_event_rgb: np.ndarray, *, iterations: int = 3, early_exit: EarlyExit | None = None):
+                 T_event_rgb: np.ndarray, *, iterations: int = 3, early_exit: EarlyExit | None = None,
+                 check=None):
         super().__init__(rgb_camera)
         self.event_predictor = event_predictor
         self.frame_predictor = frame_predictor
         self.T_event_rgb = np.asarray(T_event_rgb, dtype=np.float64)
         self.iterations = iterations
         self.early_exit = early_exit
+        self.check = check
+        self.starts: Counter = Counter()
 
     def step(self, observation: Observation) -> np.ndarray:
         T = event_step(self.event_predictor, observation, self.T_rgb_obj, self.T_event_rgb)
         if observation.rgb is not None and observation.depth is not None and object_in_view(self.rgb_camera, T):
             T = refine_with_frames(self.frame_predictor, observation, T, self.iterations, self.early_exit)
+            if self.check is not None:
+                T = self._better_start(observation, T)
         return self._accept(T)
+
+    def _better_start(self, observation: Observation, T_event: np.ndarray) -> np.ndarray:
+        """The refined event-net guess, or the previous pose refined, whichever the depth agrees with more."""
+        if not object_in_view(self.rgb_camera, self.T_rgb_obj):
+            return T_event
+        T_previous = refine_with_frames(self.frame_predictor, observation, self.T_rgb_obj, self.iterations,
+                                        self.early_exit)
+        keep_previous = (self.check.agreement(observation.depth, T_previous)
+                         > self.check.agreement(observation.depth, T_event))
+        self.starts["previous" if keep_previous else "event"] += 1
+        return T_previous if keep_previous else T_event

@@ -1,0 +1,82 @@
+"""How well the measured depth supports a pose: the share of the object's rendered pixels it agrees with.
+
+The dual cascade (``cascade-dual``, ``rgbde.track.learned.CascadeTracker``
+with a ``DepthCheck``) refines two starting poses with the RGB-D net, the
+event net's guess and the previous pose, and keeps the one the depth agrees
+with more. Under a hand or a passer-by the event net's delta can be wrong
+(events of the hand's edges, of the person behind); the RGB-D net started
+there does not always recover, while started from the previous pose it would
+have (docs/tracking.md, "The dual cascade").
+
+The agreement of pose ``T`` is counted in a square crop around the object:
+the object is rendered at ``T`` into the crop, the measured depth resampled
+to the same pixels, and a rendered pixel agrees when the measured depth there
+is within ``tolerance_m`` of the rendered depth. A hand in front of the
+object or a hole in the depth lowers the agreement of every pose alike; a
+pose off the object puts its pixels on the background or beside the object.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rgbde.errors import InputError
+from rgbde.geometry import CameraModel, box_crop, crop_resize
+
+#: Side of the crop the agreement is counted in [px]: the RGB-D net's input size is 150.
+CHECK_SIZE_PX = 96
+#: A rendered pixel agrees when the measured depth is this close [m]: the Kinect's noise at 1 m is a few mm.
+AGREEMENT_TOLERANCE_M = 0.01
+
+
+class DepthCheck:
+    """``agreement(depth, T_cam_obj)``: the share in [0, 1] of the object's rendered pixels the depth agrees with.
+
+    Args:
+        mesh: the object's ``rgbde.render.Mesh`` (object frame, metres).
+        diameter_m: the object's width [m]; the crop is a box of this width around the pose.
+        camera: the camera the depth is registered to.
+        renderer: an ``rgbde.render.Renderer`` (default: a new one).
+        tolerance_m: the agreement tolerance [m].
+        size_px: the crop's side [px].
+    """
+
+    def __init__(self, mesh, diameter_m: float, camera: CameraModel, *, renderer=None,
+                 tolerance_m: float = AGREEMENT_TOLERANCE_M, size_px: int = CHECK_SIZE_PX):
+        if not tolerance_m > 0:
+            raise InputError("tolerance_m", f"must be positive, got {tolerance_m}")
+        if int(size_px) < 8:
+            raise InputError("size_px", f"must be at least 8, got {size_px}")
+        if renderer is None:
+            from rgbde.render import Renderer
+
+            renderer = Renderer()
+        self.mesh = mesh
+        self.diameter_m = float(diameter_m)
+        self.camera = camera
+        self.renderer = renderer
+        self.tolerance_m = float(tolerance_m)
+        self.size_px = int(size_px)
+
+    def agreement(self, depth: np.ndarray | None, T_cam_obj: np.ndarray) -> float:
+        """Share of the object's pixels rendered at ``T_cam_obj`` (4, 4) whose measured ``depth`` (H, W) [m] agrees.
+
+        0 when there is no depth, the pose is behind the camera or the object
+        renders to no pixel of the crop.
+        """
+        T = np.asarray(T_cam_obj, dtype=np.float64)
+        if depth is None or not np.all(np.isfinite(T)) or T[2, 3] <= 0:
+            return 0.0
+        window = box_crop(self.camera, T, self.diameter_m)
+        rendered = self.renderer.render(self.mesh, T, window.camera(self.camera, self.size_px).pinhole(),
+                                        ambient_ratio=1.0)
+        on_object = rendered.mask & (rendered.depth > 0)
+        n = int(np.count_nonzero(on_object))
+        if n == 0:
+            return 0.0
+        measured = crop_resize(np.asarray(depth, dtype=np.float32), window, self.size_px, interpolation="nearest")
+        close = np.abs(measured[on_object] - rendered.depth[on_object]) < self.tolerance_m
+        return float(np.count_nonzero(close) / n)
+
+
+__all__ = ["AGREEMENT_TOLERANCE_M", "CHECK_SIZE_PX", "DepthCheck"]
