@@ -23,28 +23,38 @@ def check_for(scene):
     return DepthCheck(obj.mesh, obj.diameter_m, cam, renderer=renderer)
 
 
+def hand_in_front(frame, dz_m=0.01):
+    """The depth with a flat occluder ``dz_m`` in front of the object's median depth over its left half
+    (nearer surfaces stay: the occluder hides what is behind it, not what is in front)."""
+    depth = occluded_depth(frame, dz_m)
+    return np.where(frame.depth > 0, np.minimum(depth, frame.depth), depth)
+
+
 def test_agreement_is_highest_at_the_true_pose(scene):
-    """Clean rendered depth agrees with the true pose almost everywhere, and less the further a pose is off:
-    strongly in translation (1 cm aside, 1.5 cm deeper), more weakly in rotation (a depth image hardly changes
-    under a 5 deg turn of a rounded object; 20 deg about any axis costs a quarter of the pixels or more)."""
+    """Clean rendered depth confirms the true pose almost everywhere, and less the further a pose is off:
+    strongly in translation (5 mm and 1 cm aside, 1.5 cm deeper), more weakly in rotation (a depth image
+    hardly changes under a 5 deg turn of a rounded object, and where a turned model sinks behind the measured
+    surface it is hidden, not contradicted)."""
     _, _, _, T_gt, frame = scene
     check = check_for(scene)
     at_truth = check.agreement(frame.depth, T_gt)
     assert at_truth > 0.97
 
-    def off(t=(0, 0, 0), r=(0, 0, 0)):
-        return check.agreement(frame.depth, apply_delta(T_gt, np.array(t, float), np.deg2rad(np.array(r, float))))
+    def off(t=(0, 0, 0), r=(0, 0, 0), depth=frame.depth):
+        return check.agreement(depth, apply_delta(T_gt, np.array(t, float), np.deg2rad(np.array(r, float))))
 
-    assert at_truth - 0.1 > off(t=(0.005, 0, 0)) > off(t=(0.01, 0, 0)) + 0.1
+    assert at_truth - 0.05 > off(t=(0.005, 0, 0)) > off(t=(0.01, 0, 0)) + 0.1
     assert off(t=(0, 0, 0.015)) < 0.05
     assert at_truth > off(r=(0, 5, 0)) > off(r=(0, 10, 0)) > off(r=(0, 20, 0))
-    for r in ((20, 0, 0), (0, 20, 0), (0, 0, 20)):
+    assert off(r=(0, 20, 0)) < at_truth - 0.05
+    for r in ((20, 0, 0), (0, 0, 20)):
         assert off(r=r) < at_truth - 0.25
-    # a hand-like occluder 1 cm in front of half the object lowers every pose's agreement; the truth still wins
-    occluded = occluded_depth(frame)
-    assert 0.3 < check.agreement(occluded, T_gt) < 0.7
-    assert check.agreement(occluded, T_gt) > check.agreement(occluded, apply_delta(T_gt, np.array([0.01, 0, 0]),
-                                                                                   np.zeros(3)))
+    # a hand-like occluder 1 cm in front of half the object hides pixels without contradicting the truth
+    hidden = hand_in_front(frame)
+    assert check.agreement(hidden, T_gt) > at_truth - 0.02
+    assert check.agreement(hidden, T_gt) > off(t=(0.005, 0, 0), depth=hidden) + 0.05
+    # a pose the measured surface hides almost entirely is not confirmed by the few pixels left
+    assert off(t=(0, 0, 0.04), depth=hidden) < 0.05
 
 
 def test_agreement_without_depth_or_object(scene):

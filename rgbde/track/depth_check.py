@@ -9,11 +9,18 @@ there does not always recover, while started from the previous pose it would
 have (docs/tracking.md, "The dual cascade").
 
 The agreement of pose ``T`` is counted in a square crop around the object:
-the object is rendered at ``T`` into the crop, the measured depth resampled
-to the same pixels, and a rendered pixel agrees when the measured depth there
-is within ``tolerance_m`` of the rendered depth. A hand in front of the
-object or a hole in the depth lowers the agreement of every pose alike; a
-pose off the object puts its pixels on the background or beside the object.
+the object is rendered at ``T`` into the crop and the measured depth
+resampled to the same pixels. At each pixel of the rendered object the
+measured surface either *agrees* (within ``tolerance_m`` of the rendered
+depth), lies *behind* it (the camera sees through where the object would be:
+evidence against ``T``), lies *in front* (something between the camera and
+the object: a hand, which says nothing about ``T``) or is missing. The
+agreement is ``agree / (agree + behind)``, the share of the object's visible
+pixels that confirm it, so a hand hiding part of the object does not lower
+it; with fewer visible pixels than ``MIN_VISIBLE_SHARE`` of the rendered
+ones, the denominator is that share instead (a pose whose object hides
+behind the measured surface, e.g. one that is too deep, is not confirmed by
+the few pixels left).
 """
 
 from __future__ import annotations
@@ -27,10 +34,12 @@ from rgbde.geometry import CameraModel, box_crop, crop_resize
 CHECK_SIZE_PX = 96
 #: A rendered pixel agrees when the measured depth is this close [m]: the Kinect's noise at 1 m is a few mm.
 AGREEMENT_TOLERANCE_M = 0.01
+#: Below this share of visible (agreeing or see-through) pixels the agreement is counted against the share.
+MIN_VISIBLE_SHARE = 0.2
 
 
 class DepthCheck:
-    """``agreement(depth, T_cam_obj)``: the share in [0, 1] of the object's rendered pixels the depth agrees with.
+    """``agreement(depth, T_cam_obj)``: the share in [0, 1] of the object's visible rendered pixels the depth confirms.
 
     Args:
         mesh: the object's ``rgbde.render.Mesh`` (object frame, metres).
@@ -59,10 +68,10 @@ class DepthCheck:
         self.size_px = int(size_px)
 
     def agreement(self, depth: np.ndarray | None, T_cam_obj: np.ndarray) -> float:
-        """Share of the object's pixels rendered at ``T_cam_obj`` (4, 4) whose measured ``depth`` (H, W) [m] agrees.
+        """``agree / max(agree + behind, MIN_VISIBLE_SHARE * rendered)`` for the object rendered at ``T_cam_obj`` (4, 4).
 
-        0 when there is no depth, the pose is behind the camera or the object
-        renders to no pixel of the crop.
+        ``depth`` (H, W) [m], 0 = missing. 0 when there is no depth, the pose
+        is behind the camera or the object renders to no pixel of the crop.
         """
         T = np.asarray(T_cam_obj, dtype=np.float64)
         if depth is None or not np.all(np.isfinite(T)) or T[2, 3] <= 0:
@@ -75,8 +84,10 @@ class DepthCheck:
         if n == 0:
             return 0.0
         measured = crop_resize(np.asarray(depth, dtype=np.float32), window, self.size_px, interpolation="nearest")
-        close = np.abs(measured[on_object] - rendered.depth[on_object]) < self.tolerance_m
-        return float(np.count_nonzero(close) / n)
+        d, z = measured[on_object], rendered.depth[on_object]
+        agree = int(np.count_nonzero(np.abs(d - z) < self.tolerance_m))
+        behind = int(np.count_nonzero(d >= z + self.tolerance_m))
+        return float(agree / max(agree + behind, MIN_VISIBLE_SHARE * n))
 
 
-__all__ = ["AGREEMENT_TOLERANCE_M", "CHECK_SIZE_PX", "DepthCheck"]
+__all__ = ["AGREEMENT_TOLERANCE_M", "CHECK_SIZE_PX", "MIN_VISIBLE_SHARE", "DepthCheck"]
