@@ -261,7 +261,7 @@ def run_track(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {args.out}: {summary['poses']} poses; mean error {summary['mean_trans_err_mm']:.1f} mm, "
               f"{summary['mean_rot_err_deg']:.1f} deg; median {summary['median_step_ms']:.1f} ms per frame "
-              f"({args.backend})")
+              f"({args.tracker}, {args.backend})")
         if args.video is not None:
             print(f"wrote {args.video}")
     return 0
@@ -286,7 +286,7 @@ def _track(args, seq, tracker, out: Path, video: Path | None) -> dict:
     te_mm, step_ms = mm_from_m(run.trans_err_m[1:].mean()), float(np.median(run.step_ms[1:]))
     return {"poses": len(run.T_est), "mean_trans_err_mm": float(te_mm),
             "mean_rot_err_deg": float(run.rot_err_deg[1:].mean()), "median_step_ms": float(step_ms),
-            "backend": args.backend, "protocol": args.protocol}
+            "tracker": args.tracker, "backend": args.backend, "protocol": args.protocol}
 
 
 def _track_realtime(args, seq, tracker, out: Path) -> dict:
