@@ -63,7 +63,7 @@ def register(sub) -> None:
                    help="sequence (.h5 or paper-layout folder), or a recording folder (replayed as --live "
                         "--kinect REC/)")
     q.add_argument("--tracker", default=None,
-                   help=", ".join(TRACKERS) + " (default: cascade-dual; cascade-live with --live or --realtime)")
+                   help=", ".join(TRACKERS) + " (default: cascade-dual+icp; cascade-live with --live or --realtime)")
     q.add_argument("--out", type=arg_types.output_file, required=True, help="output .npy of poses")
     q.add_argument("--video", type=arg_types.mp4_file, default=None, help="also write an overlay MP4")
     arg_types.add_overwrite(q, "OUT and the video")
@@ -231,8 +231,8 @@ def run_track(args: argparse.Namespace) -> int:
     if args.data is not None and is_recording(args.data):  # a folder `rgbde record` wrote: replayed live
         args.live, args.kinect, args.data = True, str(args.data), None
     args.protocol = args.protocol or ("continuous" if args.live else "paper")
-    # The best tracker for the job: cascade-dual offline (docs/tracking.md); within a frame's budget, cascade-live.
-    args.tracker = args.tracker or ("cascade-live" if args.live or args.realtime else "cascade-dual")
+    # The best tracker for the job: cascade-dual+icp offline (docs/tracking.md); within a frame's budget, cascade-live.
+    args.tracker = args.tracker or ("cascade-live" if args.live or args.realtime else "cascade-dual+icp")
     if args.live:
         from rgbde.cli.cmd_track import run_live
 
