@@ -9,10 +9,10 @@ finish cleanly up to that moment.
 
 Kinect (``open_kinect``):
 
-* ``device``: the Azure Kinect through ``pyk4a`` (``pyk4a-bundle`` ships
-  libk4a, libk4arecord and the depth engine). It is refused here with one line
-  when pyk4a does not import (on this project's machine its wheel is built
-  against numpy 1 and does not load under numpy 2: docs/live.md).
+* ``device``: the Azure Kinect through the SDK's C API (``rgbde.live.k4a_ctypes``:
+  libk4a, libk4arecord and the depth engine as the ``pyk4a-bundle`` wheel ships
+  them; its numpy-1 pyk4a extension is not imported). Refused with one line
+  naming the flag when those libraries are missing or no camera is connected.
 * ``FILE.mkv``: ``KinectPlayback``, a Kinect recording replayed at its recorded
   rate through rgbde's own MKV reader (``rgbde.recordings.mkv``): the frames
   the device path would give (colour RGB, depth in the depth camera [m]) with
@@ -61,7 +61,8 @@ class FramePacket:
     registered: bool = False
     host_t_us: int = 0  # arrival on the host clock, set by SourceThread
     ground_truth: np.ndarray | None = field(default=None, repr=False)  # (4, 4) T_rgb_obj where the source has it
-    raw: object | None = field(default=None, repr=False)  # the device's own capture (pyk4a), for libk4arecord
+    raw: object | None = field(default=None, repr=False)  # the device's capture (k4a_ctypes.Capture), for the
+    # recorder, which releases it once written
     file_t_us: int | None = None  # a file source's Matroska time of the capture's last frame [us]
 
 
@@ -228,50 +229,46 @@ class SequencePlayback:
         self.seq.close()
 
 
-def pyk4a_problem() -> str | None:
-    """Why the Kinect device path cannot run here (pyk4a missing or not loading), or None."""
-    try:
-        import pyk4a  # noqa: F401
-    except ImportError as exc:
-        return (f"pyk4a does not import ({exception_text(exc).splitlines()[-1]}); install pyk4a-bundle built for "
-                "this numpy, or record with the Azure Kinect recorder and pass FILE.mkv")
-    return None
+#: How long the device loop waits for a capture before it looks at its stop flag again [ms].
+CAPTURE_WAIT_MS = 500
 
 
 class KinectDevice:
-    """The Azure Kinect through pyk4a: colour (BGRA -> RGB) and depth [m] captures with device timestamps."""
+    """The Azure Kinect through the SDK's C API (``rgbde.live.k4a_ctypes``): colour (BGRA32 -> RGB) and depth
+    [m] captures with device timestamps; ``calibration_json`` the device's factory calibration."""
 
     kind = "device"
 
     def __init__(self, *, color_resolution: str = "720p", depth_mode: str = "nfov_unbinned", fps: int = 30):
-        problem = pyk4a_problem()
-        if problem is not None:
-            raise InputError("--kinect device", problem)
-        import pyk4a
+        from rgbde.live import k4a_ctypes as k4a
 
-        if pyk4a.connected_device_count() < 1:
-            raise InputError("--kinect device", "no Azure Kinect is connected")
-        self.config = pyk4a.Config(
-            color_resolution=getattr(pyk4a.ColorResolution, f"RES_{color_resolution.upper()}"),
-            depth_mode=getattr(pyk4a.DepthMode, depth_mode.upper()),
-            camera_fps=getattr(pyk4a.FPS, f"FPS_{fps}"), color_format=pyk4a.ImageFormat.COLOR_BGRA32,
-            synchronized_images_only=True)
-        self.k4a = pyk4a.PyK4A(self.config)
-        self.k4a.start()
-        self.serial = str(self.k4a.serial)
+        if k4a.installed_count() < 1:
+            raise InputError(k4a.FLAG, "no Azure Kinect is connected")
+        self.config = k4a.device_configuration(color_format="bgra32", color_resolution=color_resolution,
+                                               depth_mode=depth_mode, fps=fps, synchronized_images_only=True)
+        self.device = k4a.Device(0)
+        try:
+            self.serial = self.device.serial_number()
+            self.calibration_json = self.device.raw_calibration()
+            self.device.start(self.config)
+        except InputError:
+            self.device.close()
+            raise
         self.path = Path("device")
 
     def packets(self, stop: threading.Event) -> Iterator[FramePacket]:
-        from rgbde.geometry.conventions import m_from_mm
+        from rgbde.live.k4a_ctypes import depth_m_from_image, rgb_from_image
 
         n = 0
         while not stop.is_set():
-            cap = self.k4a.get_capture()
-            if cap.color is None or cap.depth is None:
+            cap = self.device.capture(CAPTURE_WAIT_MS)
+            if cap is None:
                 continue
-            rgb = np.ascontiguousarray(cap.color[:, :, 2::-1])
-            yield FramePacket(n, int(cap.color_timestamp_usec), rgb, m_from_mm(cap.depth).astype(np.float32),
-                              raw=cap)
+            color, depth = cap.color(), cap.depth()
+            if color is None or depth is None:
+                cap.release()
+                continue
+            yield FramePacket(n, color.device_t_us, rgb_from_image(color), depth_m_from_image(depth), raw=cap)
             n += 1
 
     def record_to(self, path: Path):
@@ -279,23 +276,25 @@ class KinectDevice:
         return _K4aRecordWriter(self, path)
 
     def close(self) -> None:
-        self.k4a.stop()
+        self.device.close()
 
 
 class _K4aRecordWriter:
-    """The SDK's recorder (pyk4a ``PyK4ARecord``): the MKV k4arecorder would write."""
+    """The SDK's recorder (``k4a_ctypes.Recorder``, with the device's serial number and calibration): the MKV
+    k4arecorder would write."""
 
     def __init__(self, device: KinectDevice, path: Path):
-        import pyk4a
+        from rgbde.live.k4a_ctypes import Recorder
 
-        self.record = pyk4a.PyK4ARecord(path=str(path), config=device.config, device=device.k4a)
-        self.record.create()
+        self.record = Recorder(path, device.config, device=device.device)
 
     def write(self, packet: FramePacket) -> None:
-        self.record.write_capture(packet.raw)
+        try:
+            self.record.write(packet.raw)
+        finally:
+            packet.raw.release()
 
     def close(self) -> None:
-        self.record.flush()
         self.record.close()
 
 
@@ -469,5 +468,4 @@ def open_event_source(spec: str, *, connect_timeout_s: float = 2.0, speed: float
 
 
 __all__ = ["DvEventSource", "EventFilePlayback", "EventPacket", "FramePacket", "KinectDevice", "KinectPlayback", "SequencePlayback",
-           "SourceEnd", "SourceThread", "dv_store", "sigint_sets", "events_from_dv", "open_event_source", "open_kinect",
-           "pyk4a_problem"]
+           "SourceEnd", "SourceThread", "dv_store", "sigint_sets", "events_from_dv", "open_event_source", "open_kinect"]
