@@ -9,8 +9,8 @@ from pathlib import Path
 
 from rgbde.cli import arg_types
 
-KINECT_HELP = ("Kinect source: 'device' (the Azure Kinect through pyk4a-bundle), or FILE.mkv (a Kinect recording "
-               "replayed at its recorded rate, the same capture interface)")
+KINECT_HELP = ("Kinect source: 'device' (the Azure Kinect through the SDK's libk4a, which pyk4a-bundle ships), "
+               "or FILE.mkv (a Kinect recording replayed at its recorded rate, the same capture interface)")
 EVENTS_HELP = ("event source: 'usb' (the first iniVation camera, dv-processing), 'usb:SERIAL', or tcp://HOST:PORT "
                "(a DV software TCP stream, e.g. DV's network output or `python -m rgbde.live.serve`)")
 

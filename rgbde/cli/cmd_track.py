@@ -22,8 +22,9 @@ def add_live_args(q) -> None:
                    help="track from live sources (--kinect, --events) instead of --data; --protocol continuous "
                         "by default")
     g.add_argument("--kinect", metavar="device|FILE.mkv|SEQ.h5|REC/",
-                   help="Kinect source: 'device' (pyk4a-bundle), FILE.mkv (replayed at its recorded rate through "
-                        "the same capture interface; needs --rig), SEQ.h5, a sequence's frames at their rate "
+                   help="Kinect source: 'device' (the Azure Kinect through libk4a), FILE.mkv (replayed at its "
+                        "recorded rate through the same capture interface; needs --rig), SEQ.h5, a sequence's frames "
+                        "at their rate "
                         "(its ground truth can start the tracker), or REC/, a folder `rgbde record` wrote "
                         "(its MKV, rig and events replayed)")
     g.add_argument("--events", metavar="usb|tcp://HOST:PORT|FILE",

@@ -4,7 +4,8 @@ A recording folder ``REC/`` holds
 
 * ``kinect.mkv``: the Kinect captures (a file source: the captures it
   delivered, copied as libk4arecord lays out its files, ``remux_kinect``; a
-  device: libk4arecord through pyk4a), read by the SDK, FFmpeg and rgbde;
+  device: libk4arecord through ``rgbde.live.k4a_ctypes``), read by the SDK,
+  FFmpeg and rgbde;
 * ``events.aedat4``: the events, as dv-processing's writer writes them;
 * ``clock.json``: the online fits of both device clocks against the host
   clock (``rgbde.live.clock``), the frame -> event-clock rule and offset, the
