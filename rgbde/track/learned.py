@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from rgbde.geometry import apply_delta, compose, invert, rotate_delta
 from rgbde.geometry.conventions import rad_from_deg
 from rgbde.track.base import Observation, object_in_view
 from rgbde.track.protocol import WINDOW_US
+
+if TYPE_CHECKING:
+    from rgbde.track.depth_check import DepthCheck
 
 
 class EventDeltaPredictor(Protocol):
@@ -192,7 +195,7 @@ class CascadeTracker(_PoseTracker):
 
     def __init__(self, event_predictor: EventDeltaPredictor, frame_predictor: FrameDeltaPredictor, rgb_camera,
                  T_event_rgb: np.ndarray, *, iterations: int = 3, early_exit: EarlyExit | None = None,
-                 check=None):
+                 check: DepthCheck | None = None):
         super().__init__(rgb_camera)
         self.event_predictor = event_predictor
         self.frame_predictor = frame_predictor
