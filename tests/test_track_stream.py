@@ -161,6 +161,15 @@ def test_track_realtime_cli(seq_path, tmp_path, capsys):
     assert np.load(out).shape == (10, 4, 4)
 
 
+def test_track_defaults_to_the_best_tracker_for_the_job(seq_path, tmp_path, capsys):
+    """Offline ``rgbde track`` runs cascade-dual+icp; at the recorded rate (``--realtime``), cascade-live."""
+    assert main(["track", "--data", str(seq_path), "--out", str(tmp_path / "a.npy"), "--json", "--threads", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["tracker"] == "cascade-dual+icp"
+    assert main(["track", "--data", str(seq_path), "--realtime", "--out", str(tmp_path / "b.npy"), "--json",
+                 "--threads", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["tracker"] == "cascade-live"
+
+
 def test_thread_count_follows_the_environment(monkeypatch):
     from rgbde.track.backends import default_threads
 

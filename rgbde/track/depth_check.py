@@ -6,7 +6,7 @@ event net's guess and the previous pose, and keeps the one the depth agrees
 with more. Under a hand or a passer-by the event net's delta can be wrong
 (events of the hand's edges, of the person behind); the RGB-D net started
 there does not always recover, while started from the previous pose it would
-have (docs/tracking.md, "The dual cascade").
+have (docs/tracking.md, "Two starts checked against the depth").
 
 The agreement of pose ``T`` is counted in a square crop around the object:
 the object is rendered at ``T`` into the crop and the measured depth
@@ -30,7 +30,7 @@ import numpy as np
 from rgbde.errors import InputError
 from rgbde.geometry import CameraModel, box_crop, crop_resize
 
-#: Side of the crop the agreement is counted in [px]: the RGB-D net's input size is 150.
+#: Side of the crop the agreement is counted in [px]: the shipped RGB-D net's own input size.
 CHECK_SIZE_PX = 96
 #: A rendered pixel agrees when the measured depth is this close [m]: the Kinect's noise at 1 m is a few mm.
 AGREEMENT_TOLERANCE_M = 0.01

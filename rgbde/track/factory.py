@@ -24,8 +24,7 @@ from rgbde.track.refine import ICP_SUFFIX
 
 #: The learned trackers; ``icp`` is the classical peer, ``NAME+icp`` a learned one followed by ICP.
 LEARNED = ("frame", "event", "cascade", "cascade-dual", "cascade-live")
-TRACKERS = ("frame", "event", "cascade", "cascade-dual", "cascade-live", "icp", "frame+icp", "cascade+icp",
-            "cascade-dual+icp")
+TRACKERS = LEARNED + ("icp", "frame+icp", "cascade+icp", "cascade-dual+icp")
 
 #: The live cascade's event-net view averaging and RGB-D iterations (the reference cascade: the file's mode, 3).
 LIVE_EVENT_TEST_TIME = "none"
