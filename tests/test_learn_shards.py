@@ -179,6 +179,29 @@ def test_several_folders_train_as_one_dataset(reference, tmp_path):
     assert len(shards.open_datasets([reference])) == 6
 
 
+def test_clean_and_realistic_folders_train_together(reference, tmp_path):
+    """Configurations that differ only in the real-world effects' settings mix; the first folder's config
+    is the mix's, and each sample reads back as its own folder wrote it."""
+    import dataclasses
+
+    from rgbde.learn import registry
+
+    real_cfg = dataclasses.replace(CFG, **registry.REALISM_OVERRIDES["event"])
+    real = tmp_path / "real"
+    shards.write_dataset(real, "event", real_cfg, n=2, seed=9, num_shards=1, progress=False)
+    both = shards.open_datasets([reference, real])
+    assert both.config == shards.open_dataset(reference).config != shards.open_dataset(real).config
+    assert len(both) == 8
+    np.testing.assert_array_equal(both.get(7)["spikes"], shards.open_dataset(real).get(1)["spikes"])
+    # A realism setting and the input size at once: refused, naming the field that may not differ.
+    wide_real = tmp_path / "wide_real"
+    shards.write_dataset(wide_real, "event", dataclasses.replace(real_cfg, input_size=32), n=2, seed=10,
+                         num_shards=1, progress=False)
+    with pytest.raises(InputError, match="input_size") as err:
+        shards.open_datasets([reference, wide_real])
+    assert str(wide_real) in str(err.value)
+
+
 def test_folders_that_cannot_train_together_are_clear_errors(reference, tmp_path):
     copy = tmp_path / "copy"
     _write(copy, n=4)  # the reference's seed, fewer samples: its first four samples again

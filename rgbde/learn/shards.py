@@ -570,9 +570,12 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
 
     Each folder is opened with ``open_dataset``; all must hold the same kind and
     data configuration, and no two may share a seed (sample ``i`` is a function
-    of the seed and ``i``: they would share samples). Samples are numbered folder after
-    folder, in the order given; ``seed`` and ``n_total`` are the first folder's,
-    ``stats`` the largest over all.
+    of the seed and ``i``: they would share samples). The configurations may
+    differ in the real-world effects' settings only (``registry.REALISM_OVERRIDES``'s
+    keys: the hand, flicker, rolling shutter ... probabilities), so clean and
+    realistic samples of one input size train together; the ``config`` is the
+    first folder's. Samples are numbered folder after folder, in the order given;
+    ``seed`` and ``n_total`` are the first folder's, ``stats`` the largest over all.
     """
     folders = [Path(f) for f in ([folders] if isinstance(folders, (str, os.PathLike)) else folders)]
     if not folders:
@@ -589,9 +592,11 @@ def open_datasets(folders, *, kind: str | None = None, check_hash: bool = False)
             raise InputError(f, f"samples of object {d.object['name']!r} ({d.object['mesh_sha256'][:12]}), "
                                 f"{folders[0]} holds {first.object['name']!r} ({first.object['mesh_sha256'][:12]}): "
                                 "one network is trained for one object")
-        if d.config != first.config:
-            raise InputError(f, f"data configuration differs from {folders[0]}'s (samples of different "
-                                "input size, ranges or scale cannot be trained together)")
+        differing = sorted(k for k in set(d.config) | set(first.config) if d.config.get(k) != first.config.get(k))
+        if set(differing) - set(registry.REALISM_OVERRIDES.get(first.kind, {})):
+            raise InputError(f, f"data configuration differs from {folders[0]}'s in {differing} (samples of "
+                                "different input size, ranges or scale cannot be trained together; only the "
+                                "real-world effects' settings may differ)")
         # Sample i is a function of (kind, config, seed, i): two datasets of one
         # seed share their first samples whatever their sizes.
         if d.seed in seen:
