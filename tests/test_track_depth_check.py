@@ -129,3 +129,53 @@ def test_dual_cascade_keeps_the_event_guess_when_it_is_right(scene):
     assert max(translation_error_m(T, G) for T, G in zip(est, poses)) < 1e-9
     assert dual.starts == {"event": 3}
     assert np.allclose(invert(est[-1]) @ poses[-1], np.eye(4), atol=1e-9)
+
+
+def track_at(scene, poses, event_delta_rgb, *, frame_us: int, window_us: int = 33_333, velocity_start=True):
+    """``track`` at another frame interval: events of the last ``window_us`` before each frame only."""
+    cam, obj, renderer, _, _ = scene
+    depths = [renderer.render(obj.mesh, T, cam).depth for T in poses]
+    frame_net = OracleFramePredictor(lambda i: poses[i], max_m=0.005)
+    tracker = CascadeTracker(FixedEventDelta(event_delta_rgb), frame_net, cam, RIG.T_event_rgb,
+                             check=check_for(scene), velocity_start=velocity_start)
+    tracker.reset(poses[0])
+    out = [poses[0]]
+    for i in range(1, len(poses)):
+        frame_net.set_frame(i)
+        rgb = np.zeros(depths[i].shape + (3,), np.uint8)
+        out.append(tracker.step(Observation(rgb, depths[i], np.zeros(0, EVENT_DTYPE), i * frame_us - window_us,
+                                            i * frame_us, i)))
+    return tracker, out
+
+
+def test_velocity_start_follows_motion_the_events_did_not_see(scene):
+    """10 fps with the paper's pairing: 3 cm per frame, the event net sees the last third (1 cm) and the frame
+    net reaches 1.5 cm: the event and previous starts fall behind; the constant-velocity start (the last
+    step's delta once more) lands on the truth once two steps' lengths are known (the tracker learns a
+    frame's time at its first step)."""
+    _, _, _, T_gt, _ = scene
+    step = np.array([0.03, 0.0, 0.0])
+    poses = [make_pose(T_gt[:3, :3], T_gt[:3, 3] + k * step) for k in range(6)]
+    dual, est = track_at(scene, poses, step / 3, frame_us=100_000, velocity_start=False)
+    assert translation_error_m(est[-1], poses[-1]) > 0.004  # two starts: behind, and falling further
+    tri, est = track_at(scene, poses, step / 3, frame_us=100_000)
+    assert translation_error_m(est[1], poses[1]) == pytest.approx(0.005, abs=1e-6)  # no motion known yet
+    errors = [translation_error_m(T, G) for T, G in zip(est, poses)]
+    assert errors[2] == pytest.approx(0.01, abs=1e-6)
+    assert max(errors[3:]) < 1e-9
+    assert tri.starts["velocity"] == 3 and tri.starts["event"] == 2
+
+
+def test_velocity_start_only_where_the_events_saw_too_little(scene):
+    """At 30 fps the events cover the whole interval: no velocity start, the same poses as without it; after
+    a reset the tracker knows no motion, so the first step after it has no velocity start either."""
+    _, _, _, T_gt, _ = scene
+    step = np.array([0.01, 0.0, 0.0])
+    poses = [make_pose(T_gt[:3, :3], T_gt[:3, 3] + k * step) for k in range(4)]
+    with_v, est_v = track_at(scene, poses, step, frame_us=33_333)
+    without, est = track_at(scene, poses, step, frame_us=33_333, velocity_start=False)
+    assert "velocity" not in with_v.starts
+    assert all(np.array_equal(a, b) for a, b in zip(est_v, est))
+    with_v.reset(poses[0])
+    assert with_v.T_before is None and with_v._velocity_guess(
+        Observation(None, None, np.zeros(0, EVENT_DTYPE), 0, 33_333), 100_000) is None

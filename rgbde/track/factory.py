@@ -10,8 +10,9 @@ net's single view (no test-time averaging) and 2 RGB-D iterations, a third
 only where the second still moved the pose by 3 mm or 2 deg (``LIVE_EARLY_EXIT``),
 for a step inside a camera's frame budget (docs/live.md gives its speed and
 its failures beside the cascade's). ``cascade-dual`` is the cascade whose
-RGB-D net also refines the previous pose, keeping the refined pose the
-measured depth agrees with more (``rgbde.track.depth_check``; docs/tracking.md
+RGB-D net also refines the previous pose (and, where the events saw only part
+of the interval, a constant-velocity guess), keeping the refined pose the
+measured depth agrees with most (``rgbde.track.depth_check``; docs/tracking.md
 gives its failures on the realistic and clean benchmarks).
 """
 

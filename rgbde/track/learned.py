@@ -12,7 +12,8 @@ Deltas follow ``rgbde.geometry.delta`` (rotation about the object centre in
 camera axes, translation added in the camera frame). The cascade is the
 paper's eqs. 3-4: ``P'_t = (T^RGB_Event f_e(e)) P_{t-1}``, then
 ``P_t = f_f(f_t, r(P'_t)) P'_t`` iterated. The dual cascade (``check=``) also
-refines ``P_{t-1}`` and keeps the start the measured depth agrees with more.
+refines ``P_{t-1}`` (and, where the events saw only part of the interval, a
+constant-velocity guess) and keeps the start the measured depth agrees with most.
 
 An event window longer than the net's (``--protocol continuous`` at 15 or
 10 fps: every event since the previous frame) is stepped through in
@@ -29,7 +30,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from rgbde.errors import InputError
-from rgbde.geometry import apply_delta, compose, invert, rotate_delta
+from rgbde.geometry import apply_delta, compose, delta_between, invert, rotate_delta
 from rgbde.geometry.conventions import rad_from_deg
 from rgbde.track.base import Observation, object_in_view
 from rgbde.track.protocol import WINDOW_US
@@ -66,6 +67,12 @@ class _PoseTracker:
         self.T_rgb_obj = value
 
     def reset(self, T_rgb_obj: np.ndarray) -> None:
+        """Start again from ``T_rgb_obj`` (4, 4), forgetting the motion so far."""
+        self.T_rgb_obj = np.array(T_rgb_obj, dtype=np.float64)
+        self.lost = False
+
+    def correct(self, T_rgb_obj: np.ndarray) -> None:
+        """Replace this step's estimate by a refinement of it (ICP), keeping the motion so far."""
         self.T_rgb_obj = np.array(T_rgb_obj, dtype=np.float64)
         self.lost = False
 
@@ -106,6 +113,12 @@ def refine_with_frames(predictor: FrameDeltaPredictor, observation: Observation,
             break
     return T
 
+
+#: The dual cascade adds a constant-velocity start where the event window covers less than this share of
+#: the time since the previous frame (the paper's pairing at 15 and 10 fps; never at 30 fps or continuous).
+VELOCITY_START_COVERAGE = 2.0 / 3.0
+#: ... and only when the last step was this close in length to the current one (dropped frames: no guess).
+VELOCITY_START_INTERVAL_TOLERANCE = 0.1
 
 #: A piece whose length is within this fraction of the net's window is used as it is.
 PIECE_TOLERANCE = 0.01
@@ -186,16 +199,20 @@ class CascadeTracker(_PoseTracker):
 
     With a ``check`` (``rgbde.track.depth_check.DepthCheck``: the dual
     cascade, ``cascade-dual``) the frame net also refines the previous pose,
-    and the step keeps whichever of the two refined poses the measured depth
-    agrees with more (the event net's on a tie). ``starts`` counts which start
-    was kept (``"event"`` / ``"previous"``).
+    and the step keeps whichever of the refined poses the measured depth
+    agrees with most (the event net's on a tie). Where the events cover too
+    little of the time since the previous frame (the paper's pairing at 15
+    and 10 fps) and ``velocity_start`` is on, a third start is the previous
+    pose moved once more by the last step's delta (constant velocity).
+    ``starts`` counts which start was kept (``"event"`` / ``"previous"`` /
+    ``"velocity"``).
     """
 
     name = "cascade"
 
     def __init__(self, event_predictor: EventDeltaPredictor, frame_predictor: FrameDeltaPredictor, rgb_camera,
                  T_event_rgb: np.ndarray, *, iterations: int = 3, early_exit: EarlyExit | None = None,
-                 check: DepthCheck | None = None):
+                 check: DepthCheck | None = None, velocity_start: bool = True):
         super().__init__(rgb_camera)
         self.event_predictor = event_predictor
         self.frame_predictor = frame_predictor
@@ -203,23 +220,59 @@ class CascadeTracker(_PoseTracker):
         self.iterations = iterations
         self.early_exit = early_exit
         self.check = check
+        self.velocity_start = velocity_start
         self.starts: Counter = Counter()
+        # The last step's motion, for the velocity start: the pose before it (None after a reset),
+        # its frame time and its length [us].
+        self.T_before: np.ndarray | None = None
+        self.t_frame_us: int | None = None
+        self.interval_us: int | None = None
+
+    def reset(self, T_rgb_obj: np.ndarray) -> None:
+        super().reset(T_rgb_obj)
+        self.T_before = None
 
     def step(self, observation: Observation) -> np.ndarray:
+        T_before, t1 = self.T_rgb_obj.copy(), int(observation.t1_us)
+        interval = None if self.t_frame_us is None else t1 - self.t_frame_us
         T = event_step(self.event_predictor, observation, self.T_rgb_obj, self.T_event_rgb)
         if observation.rgb is not None and observation.depth is not None and object_in_view(self.rgb_camera, T):
             T = refine_with_frames(self.frame_predictor, observation, T, self.iterations, self.early_exit)
             if self.check is not None:
-                T = self._better_start(observation, T)
-        return self._accept(T)
+                T = self._better_start(observation, T, interval)
+        T = self._accept(T)
+        self.T_before, self.t_frame_us, self.interval_us = T_before, t1, interval
+        return T
 
-    def _better_start(self, observation: Observation, T_event: np.ndarray) -> np.ndarray:
-        """The refined event-net guess, or the previous pose refined, whichever the depth agrees with more."""
+    def _velocity_guess(self, observation: Observation, interval_us: int | None) -> np.ndarray | None:
+        """The previous pose moved once more by the last step's delta, when the events saw too little.
+
+        Only where the event window covers less than ``VELOCITY_START_COVERAGE`` of the time since the
+        previous frame (the paper's pairing at 15 and 10 fps: 33 ms of events per 67 or 100 ms), and the
+        last step was as long as this one (within ``VELOCITY_START_INTERVAL_TOLERANCE``); else ``None``.
+        """
+        if not self.velocity_start or self.T_before is None or not interval_us or not self.interval_us:
+            return None
+        if observation.t1_us - observation.t0_us >= VELOCITY_START_COVERAGE * interval_us:
+            return None
+        if abs(self.interval_us - interval_us) > VELOCITY_START_INTERVAL_TOLERANCE * interval_us:
+            return None
+        t_d, r_d = delta_between(self.T_before, self.T_rgb_obj)
+        return apply_delta(self.T_rgb_obj, t_d, r_d)
+
+    def _better_start(self, observation: Observation, T_event: np.ndarray, interval_us: int | None) -> np.ndarray:
+        """Of the refined starts (the event-net guess, the previous pose and, where the events saw too
+        little, the velocity guess), the one the depth agrees with most."""
         if not object_in_view(self.rgb_camera, self.T_rgb_obj):
             return T_event
-        T_previous = refine_with_frames(self.frame_predictor, observation, self.T_rgb_obj, self.iterations,
-                                        self.early_exit)
-        keep_previous = (self.check.agreement(observation.depth, T_previous)
-                         > self.check.agreement(observation.depth, T_event))
-        self.starts["previous" if keep_previous else "event"] += 1
-        return T_previous if keep_previous else T_event
+        starts = {"event": T_event,
+                  "previous": refine_with_frames(self.frame_predictor, observation, self.T_rgb_obj,
+                                                 self.iterations, self.early_exit)}
+        T_velocity = self._velocity_guess(observation, interval_us)
+        if T_velocity is not None:
+            starts["velocity"] = refine_with_frames(self.frame_predictor, observation, T_velocity,
+                                                    self.iterations, self.early_exit)
+        scores = {k: self.check.agreement(observation.depth, T) for k, T in starts.items()}
+        best = max(scores, key=lambda k: scores[k])  # the first (the event net's) on a tie
+        self.starts[best] += 1
+        return starts[best]

@@ -64,7 +64,7 @@ class IcpRefinedTracker:
         else:
             T, accepted, self.last_stats = self.fit(observation.depth, T_learned, self.accept)
             if accepted:
-                self.tracker.reset(T)
+                self.tracker.correct(T)  # a refinement of this step: the tracker keeps its motion so far
                 T_learned = T
         self.reasons[self.last_stats.reason] += 1
         return np.array(T_learned, dtype=np.float64)
