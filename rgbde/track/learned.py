@@ -249,7 +249,8 @@ class CascadeTracker(_PoseTracker):
 
         Only where the event window covers less than ``VELOCITY_START_COVERAGE`` of the time since the
         previous frame (the paper's pairing at 15 and 10 fps: 33 ms of events per 67 or 100 ms), and the
-        last step was as long as this one (within ``VELOCITY_START_INTERVAL_TOLERANCE``); else ``None``.
+        last step was as long as this one (within ``VELOCITY_START_INTERVAL_TOLERANCE``), and the guess
+        keeps the object in view; else ``None``.
         """
         if not self.velocity_start or self.T_before is None or not interval_us or not self.interval_us:
             return None
@@ -258,7 +259,8 @@ class CascadeTracker(_PoseTracker):
         if abs(self.interval_us - interval_us) > VELOCITY_START_INTERVAL_TOLERANCE * interval_us:
             return None
         t_d, r_d = delta_between(self.T_before, self.T_rgb_obj)
-        return apply_delta(self.T_rgb_obj, t_d, r_d)
+        T = apply_delta(self.T_rgb_obj, t_d, r_d)
+        return T if object_in_view(self.rgb_camera, T) else None
 
     def _better_start(self, observation: Observation, T_event: np.ndarray, interval_us: int | None) -> np.ndarray:
         """Of the refined starts (the event-net guess, the previous pose and, where the events saw too
