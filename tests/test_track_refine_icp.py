@@ -45,6 +45,39 @@ def test_accepts_a_correction_that_improves_the_fit(scene):
     assert stats.correction_m == pytest.approx(float(translation_error_m(T, start)))
 
 
+def test_a_kept_correction_keeps_the_wrapped_trackers_motion(scene):
+    """The kept ICP pose goes to the wrapped tracker through ``correct`` (its motion so far stays, which the
+    dual cascade's velocity start needs), not ``reset`` (which forgets it)."""
+    from rgbde.events import EVENT_DTYPE
+    from rgbde.track.base import Observation
+
+    cam, obj, renderer, T_gt, frame = scene
+    start = apply_delta(T_gt, np.array([0.003, -0.002, 0.002]), np.zeros(3))
+
+    class Recording:
+        name, lost = "recording", False
+
+        def __init__(self):
+            self.calls = []
+
+        def reset(self, T):
+            self.calls.append("reset")
+
+        def correct(self, T):
+            self.calls.append("correct")
+            self.T = T
+
+        def step(self, observation):
+            return start
+
+    inner = Recording()
+    refined = IcpRefinedTracker(inner, obj.mesh, obj.diameter_m, cam, renderer=renderer)
+    rgb = np.zeros(frame.depth.shape + (3,), np.uint8)
+    T = refined.step(Observation(rgb, frame.depth, np.zeros(0, EVENT_DTYPE), 0, 33_333))
+    assert refined.last_stats.reason == "accepted" and inner.calls == ["correct"]
+    assert np.array_equal(inner.T, T) and translation_error_m(T, T_gt) < 0.001
+
+
 def test_rejects_a_correction_that_worsens_the_fit(scene):
     """An occluder 1 cm in front of half the object pulls ICP 26 deg away from the right pose; the fit
     test alone (no bound) sees fewer inliers and a larger residual and keeps the learned pose."""

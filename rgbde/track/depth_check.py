@@ -1,12 +1,13 @@
 """How well the measured depth supports a pose: the share of the object's rendered pixels it agrees with.
 
 The dual cascade (``cascade-dual``, ``rgbde.track.learned.CascadeTracker``
-with a ``DepthCheck``) refines two starting poses with the RGB-D net, the
-event net's guess and the previous pose, and keeps the one the depth agrees
-with more. Under a hand or a passer-by the event net's delta can be wrong
+with a ``DepthCheck``) refines two or three starting poses with the RGB-D
+net, the event net's guess, the previous pose and, where the events saw only
+part of the interval, a constant-velocity guess, and keeps the one the depth
+agrees with most. Under a hand or a passer-by the event net's delta can be wrong
 (events of the hand's edges, of the person behind); the RGB-D net started
 there does not always recover, while started from the previous pose it would
-have (docs/tracking.md, "Two starts checked against the depth").
+have (docs/tracking.md, "Starts checked against the depth").
 
 The agreement of pose ``T`` is counted in a square crop around the object:
 the object is rendered at ``T`` into the crop and the measured depth

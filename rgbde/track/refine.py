@@ -27,8 +27,9 @@ class IcpRefinedTracker:
     """``tracker`` followed by a checked ICP correction of its pose.
 
     Args:
-        tracker: any ``rgbde.track.base.Tracker``; its ``reset`` is how the
-            kept correction becomes its pose for the next step.
+        tracker: a learned tracker (``rgbde.track.learned``); its ``correct`` is
+            how the kept correction becomes its pose for the next step (keeping
+            its motion so far, unlike ``reset``).
         mesh, diameter_m, rgb_camera, renderer, settings: as for ``rgbde.track.icp.IcpFitter``.
         accept: when a correction is kept.
 
